@@ -40,7 +40,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from inkproof.gloss.environment import Environment, cube_texel_directions, cube_texel_solid_angles
+from inkproof.gloss.environment import (Environment, _direction_to_face_st, cube_texel_directions,
+                                        cube_texel_solid_angles)
 
 # ----------------------------------------------------------------------------------------------
 # DFG table
@@ -251,26 +252,11 @@ class PrefilteredEnvironment:
 def cube_face_st(d: np.ndarray):
     """(N, 3) float32 directions → face (N,) int, s, t (N,) float32 in [0, 1].
 
-    The major-axis selection and (sc, tc, ma) of OpenGL 4.6 table 8.19 as
-    :mod:`inkproof.gloss.environment` implements it (ties go to x, then y). A zero direction
-    gives face +Z, s = t = 1/2 (the caller masks it).
+    The major-axis selection and (sc, tc, ma) of OpenGL 4.6 table 8.19, exactly as
+    :mod:`inkproof.gloss.environment` maps directions (one implementation: ties go to x, then y).
+    A zero or non-finite direction gives s = t = 1/2 (the caller masks it).
     """
-    x, y, z = d[:, 0], d[:, 1], d[:, 2]
-    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
-    is_x = (ax >= ay) & (ax >= az)
-    is_y = ~is_x & (ay >= az)
-    one = np.float32(1)
-    sign_y = np.where(y < 0, -one, one)
-    sign_z = np.where(z < 0, -one, one)
-    sign_x = np.where(x < 0, -one, one)
-    face = np.where(is_x, (x < 0).astype(np.intp), np.where(is_y, 2 + (y < 0), 4 + (z < 0)))
-    ma = np.where(is_x, ax, np.where(is_y, ay, az))
-    sc = np.where(is_x, -sign_x * z, np.where(is_y, x, sign_z * x))
-    tc = np.where(is_x, -y, np.where(is_y, sign_y * z, -y))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        half_inv = np.float32(0.5) / ma
-        s = np.where(ma > 0, sc * half_inv + np.float32(0.5), np.float32(0.5))
-        t = np.where(ma > 0, tc * half_inv + np.float32(0.5), np.float32(0.5))
+    face, s, t, _ = _direction_to_face_st(d)
     return face.astype(np.intp), s.astype(np.float32), t.astype(np.float32)
 
 
