@@ -38,7 +38,7 @@ import numpy as np
 import tifffile
 
 from inkproof.errors import InputError
-from inkproof.io.tiff import _TIFF_MAGIC, check_tiff_file
+from inkproof.io.tiff import _TIFF_MAGIC, check_page_data, check_tiff_file
 from inkproof.job import PROCESS_INKS, Job, Separation
 
 __all__ = ["DEFAULT_PROOF_DPI", "descreen_plate", "find_screened_plates", "is_screened_plate",
@@ -185,14 +185,7 @@ def _layout(page: tifffile.TiffPage, path: Path) -> _Layout:
     if orientation is not None and int(orientation.value) != 1:
         raise InputError(f"Orientation {int(orientation.value)} is not supported for screened plates "
                          "(only 1 = rows top to bottom)", path)
-    if page.imagewidth == 0 or page.imagelength == 0:
-        raise InputError(f"zero-size image ({page.imagewidth} × {page.imagelength} px)", path)
-    size = path.stat().st_size
-    ends = [o + n for o, n in zip(page.dataoffsets, page.databytecounts) if n]
-    if not ends:
-        raise InputError("truncated or damaged TIFF (no image data)", path)
-    if max(ends) > size:
-        raise InputError(f"truncated TIFF: image data runs to byte {max(ends)}, the file has {size}", path)
+    check_page_data(page, path)
     return _Layout(int(page.imagewidth), int(page.imagelength), photometric, _resolution(page))
 
 

@@ -168,9 +168,10 @@ def _first_page(tif: tifffile.TiffFile, path: Path, log: _TiffLog) -> tifffile.T
     return page
 
 
-def _read_planes(page: tifffile.TiffPage, path: Path) -> np.ndarray:
-    """The page's samples as (S, H, W), whatever the planar configuration or tiling."""
-    if 0 in page.shape:
+def check_page_data(page: tifffile.TiffPage, path: Path) -> None:
+    """InputError unless ``page`` has a non-zero size and all its strips/tiles lie inside the file
+    (a cut-short download shows here, before any decoding)."""
+    if page.imagewidth == 0 or page.imagelength == 0 or 0 in page.shape:
         raise InputError(f"zero-size image ({page.imagewidth} × {page.imagelength} px)", path)
     size = path.stat().st_size
     ends = [o + n for o, n in zip(page.dataoffsets, page.databytecounts) if n]
@@ -178,6 +179,11 @@ def _read_planes(page: tifffile.TiffPage, path: Path) -> np.ndarray:
         raise InputError("truncated or damaged TIFF (no image data)", path)
     if max(ends) > size:
         raise InputError(f"truncated TIFF: image data runs to byte {max(ends)}, the file has {size}", path)
+
+
+def _read_planes(page: tifffile.TiffPage, path: Path) -> np.ndarray:
+    """The page's samples as (S, H, W), whatever the planar configuration or tiling."""
+    check_page_data(page, path)
     try:
         data = page.asarray()
     except _TIFF_ERRORS as e:
