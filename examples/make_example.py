@@ -30,7 +30,6 @@ can open), and teal process-colour bullets. Everywhere else the gold knocks the 
 from __future__ import annotations
 
 import argparse
-import math
 import shutil
 import sys
 import warnings
@@ -40,7 +39,7 @@ import cv2
 import numpy as np
 import tifffile
 
-from inkproof.io.images import read_image_float
+from inkproof.facevideo import astronaut_alpha, room_linear_bgr
 from inkproof.io.photoshop import build_image_resources
 from inkproof.job import SpotHint
 from inkproof.tracking import EYE_LINE_ABOVE_CENTRE, CameraModel, locate_head
@@ -64,18 +63,8 @@ GOLD_LAB = (72.0, 6.0, 48.0)
 GOLD_SOLIDITY = 1.0  # metallic ink hides what it covers (Photoshop's solidity 100 %)
 
 # --- webcam frames: the astronaut in front of a room (see frames() and examples/README.md)
-ROOM_HDR = HERE.parent / "profiles" / "environments" / "interior.exr"  # CC0 hotel room, curtained window
 FRAME_SIZE = (640, 480)
-FRAME_FOV_DEG = 60.0  # horizontal: a laptop webcam, as inkproof.tracking.CameraModel assumes
-ROOM_YAW_DEG = -8.0  # view centre turned from +z towards +x (here towards -x, u = 0.522): window on the right
-ROOM_PITCH_DEG = 6.0  # and tilted up a little: a laptop screen leans back
-ROOM_KEY = 0.28  # auto exposure: the view's median luminance (linear), a bit over middle grey
-ROOM_SHOULDER = 0.75  # tone curve: linear up to here, then rolling off to white
 PHOTO_FACE_BOX = (177, 67, 93, 93)  # OpenCV's frontal-cascade face in the 512 × 512 photo (x, y, w, h)
-CUTOUT_ROWS = 400  # GrabCut works on the photo's top rows only (below them nothing is shown)
-GRABCUT_ITERATIONS = 4
-CUTOUT_ERODE_PX = 2  # the cut-out's edge moves this far inwards, photo pixels
-CUTOUT_FEATHER_PX = 1.2  # Gaussian σ of the alpha's edge, photo pixels
 FACE_PX = 120  # the photo's face box scaled to this width; the cascade's box comes out 120–140 px,
 #               which the tracker (140 mm · f / width) puts 550–650 mm away
 FRAME_EYES_X_MM = {"left": -150.0, "centre": 0.0, "right": 150.0}  # where the head is, viewer's x
@@ -85,7 +74,7 @@ PLACEMENT_TOL_MM = 6.0  # ... until the tracked eye is this close to the target 
 CAMERA_BLUR_PX = 0.7  # Gaussian σ, frame pixels
 CAMERA_NOISE = 2.0  # Gaussian σ, 8-bit code values
 JPEG_QUALITY = 90
-SEED = 20100917  # camera noise, GrabCut's k-means
+SEED = 20100917  # camera noise (GrabCut uses facevideo.CUTOUT_SEED, the same number)
 
 
 def mm(v: float) -> int:
@@ -219,67 +208,17 @@ def _srgb_decode(encoded: np.ndarray) -> np.ndarray:
     return np.where(encoded <= 0.04045, encoded / 12.92, np.power((encoded + 0.055) / 1.055, 2.4))
 
 
-def _focal_px() -> float:
-    return 0.5 * FRAME_SIZE[0] / math.tan(math.radians(FRAME_FOV_DEG) / 2)
-
-
 def room_view() -> np.ndarray:
-    """The room behind the viewer as the webcam sees it: H × W × 3 display-linear RGB in [0, 1].
-
-    A pinhole view (``FRAME_FOV_DEG`` across) out of the equirect ``ROOM_HDR``, turned
-    ``ROOM_YAW_DEG`` from +z towards +x and tilted ``ROOM_PITCH_DEG`` up. Axes as inkproof reads an
-    equirect (``inkproof/gloss/environment.py``): u = 1/2 is +z, u = 1/4 is +x, top row +y; the
-    camera looks along +z, so its image left is world +x — the room stays unmirrored, as a webcam
-    delivers it. Auto exposure puts the view's median luminance at ``ROOM_KEY``; the tone curve is
-    linear to ``ROOM_SHOULDER``, then rolls off to white, so the window clips like a webcam's.
-    """
-    hdr = np.maximum(read_image_float(ROOM_HDR)[..., :3], 0.0)
-    w, h = FRAME_SIZE
-    f = _focal_px()
-    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    ray = np.stack([-(cols - w / 2) / f, -(rows - h / 2) / f, np.ones_like(cols)], -1)
-    pitch, yaw = math.radians(ROOM_PITCH_DEG), math.radians(ROOM_YAW_DEG)
-    tilt = np.array([[1, 0, 0], [0, math.cos(pitch), math.sin(pitch)], [0, -math.sin(pitch), math.cos(pitch)]])
-    turn = np.array([[math.cos(yaw), 0, math.sin(yaw)], [0, 1, 0], [-math.sin(yaw), 0, math.cos(yaw)]])
-    ray = ray @ tilt.T @ turn.T
-    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
-    u = 0.5 + np.arctan2(-ray[..., 0], ray[..., 2]) / (2 * np.pi)
-    v = 0.5 - np.arcsin(np.clip(ray[..., 1], -1, 1)) / np.pi
-    map_x = np.mod(u * hdr.shape[1] - 0.5, hdr.shape[1]).astype(np.float32)
-    map_y = (v * hdr.shape[0] - 0.5).astype(np.float32)
-    view = cv2.remap(hdr, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-    luminance = view @ np.array([0.2126, 0.7152, 0.0722], np.float32)
-    view = view * (ROOM_KEY / float(np.median(luminance)))
-    k = ROOM_SHOULDER
-    return np.where(view <= k, view, k + (1 - k) * np.tanh((view - k) / (1 - k)))
+    """The room behind the viewer as the webcam sees it: H × W × 3 display-linear RGB in [0, 1] —
+    ``inkproof.facevideo``'s pinhole view of the ``office`` HDR (one construction for the still
+    frames and the test videos; its constants are the ones this script used to carry)."""
+    return np.ascontiguousarray(room_linear_bgr(FRAME_SIZE)[..., ::-1])
 
 
 def person_cutout(photo_bgr: np.ndarray) -> np.ndarray:
-    """Alpha (H × W float32, 0–1) of the astronaut in the photo: OpenCV GrabCut from a hand-drawn
-    mask (Rother et al. 2004), feathered. Only her head and shoulders are ever shown, so the photo's
-    bottom (the helmet she holds, the suit below the chest) is not cut out."""
-    h = CUTOUT_ROWS
-    image = np.ascontiguousarray(photo_bgr[:h])
-    mask = np.full(image.shape[:2], cv2.GC_BGD, np.uint8)
-    cv2.rectangle(mask, (15, 5), (372, h - 1), cv2.GC_PR_FGD, cv2.FILLED)  # the person's extent
-    cv2.ellipse(mask, (395, 440), (120, 100), 0, 0, 360, cv2.GC_BGD, cv2.FILLED)  # helmet
-    cv2.ellipse(mask, (222, 100), (45, 60), 0, 0, 360, cv2.GC_FGD, cv2.FILLED)  # face
-    cv2.ellipse(mask, (225, 55), (60, 25), 0, 0, 360, cv2.GC_FGD, cv2.FILLED)  # hair
-    cv2.rectangle(mask, (120, 210), (290, h - 1), cv2.GC_FGD, cv2.FILLED)  # neck ring, chest
-    cv2.rectangle(mask, (60, 300), (300, h - 1), cv2.GC_FGD, cv2.FILLED)  # suit
-    for gap in ([(272, 140), (300, 140), (300, 176), (268, 156)], [(150, 126), (172, 130), (170, 145), (150, 147)],
-                [(289, 196), (302, 196), (302, 210), (291, 210)],  # backdrop between hair, neck ring, shoulder
-                [(15, 5), (120, 5), (120, 150), (105, 200), (40, 262), (15, 268)]):  # the flag
-        cv2.fillPoly(mask, [np.array(gap, np.int32)], cv2.GC_BGD)
-    cv2.setRNGSeed(SEED)  # GrabCut's k-means initialisation draws from OpenCV's RNG
-    bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
-    cv2.grabCut(image, mask, None, bgd, fgd, GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK)
-    alpha = np.zeros(photo_bgr.shape[:2], np.float32)
-    alpha[:h] = (mask == cv2.GC_FGD) | (mask == cv2.GC_PR_FGD)
-    alpha[h:] = alpha[h - 1]  # below the cut: the last row's outline, straight down
-    # pull the edge in a little so no rim of the photo's light backdrop shows, then feather it
-    alpha = cv2.erode(alpha, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * CUTOUT_ERODE_PX + 1,) * 2))
-    return cv2.GaussianBlur(alpha, (0, 0), CUTOUT_FEATHER_PX)
+    """Alpha (H × W float32, 0–1) of the astronaut in the photo: ``facevideo.astronaut_alpha``
+    (GrabCut from hand-drawn hints, Rother et al. 2004, eroded and feathered)."""
+    return astronaut_alpha(photo_bgr)
 
 
 def face_box_for_eye(eye_x_mm: float, eye_y_mm: float) -> tuple[float, float, float]:

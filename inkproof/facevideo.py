@@ -214,7 +214,7 @@ def _frames(keys, size, fps, n_frames, seed, noise, blur_px, jpeg_quality, backg
     width, height = size
     premultiplied, alpha = _person_linear_premultiplied()
     if background_bgr is None:
-        room = _room_linear(size)
+        room = room_linear_bgr(size)
     else:
         room = _srgb_to_linear(_resized_bgr(background_bgr, size))
     lut = _encode_lut()
@@ -446,7 +446,7 @@ def astronaut_alpha(photo_bgr: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=4)
-def _room_linear(size: tuple[int, int]) -> np.ndarray:
+def room_linear_bgr(size: tuple[int, int]) -> np.ndarray:
     """The room behind the viewer as the webcam sees it: H×W×3 BGR, linear, [0, 1], read-only.
 
     A pinhole view (``ROOM_FOV_RAD`` across) out of the equirect, turned ``ROOM_YAW_RAD`` and
