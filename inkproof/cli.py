@@ -145,6 +145,19 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--display", default="sRGB", metavar="NAME|FILE")
     f.add_argument("--dpi", type=float, default=None, help="check resolution for PDFs (default: the rule set's)")
     f.add_argument("--jobs", type=int, default=None, help="worker processes for several jobs")
+    v = sub.add_parser("view", help="live viewer in the browser: the proof follows your head and the room's light")
+    v.add_argument("job", help="job file (as for proof)")
+    v.add_argument("--config", help="TOML file with option defaults")
+    v.add_argument("--page", type=int, default=argparse.SUPPRESS, help="PDF page to show (1-based, default 1)")
+    v.add_argument("--no-webcam", action="store_true",
+                   help="no camera: mouse / touch steer the view over the built-in environments")
+    v.add_argument("--no-open", action="store_true", help="print the URL (with its token) instead of opening a browser")
+    v.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default 0: a free one)")
+    v.add_argument("--view-dpi", type=float, default=150.0, help="texture resolution on the page (default 150)")
+    v.add_argument("--out", default=".", metavar="DIR", help="folder for saved proofs and ink files (default .)")
+    v.add_argument("--frame", default=None, metavar="IMAGE", help="a still webcam frame used instead of the camera")
+    v.add_argument("--verbose", action="store_true", help="log every request on stderr")
+    _add_render_options(v)
     d = sub.add_parser("demo", help="render the embedded example job into a folder")
     d.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     sub.add_parser("doctor", help="print backend versions and which optional parts work here")
@@ -226,6 +239,11 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
             return run_preflight(args.inputs, rules=args.rules, fmt=args.format, output=args.output,
                                  press=args.press, inks=args.inks, display=args.display, dpi=args.dpi,
                                  jobs=args.jobs, stdout=stdout, stderr=stderr)
+        if args.command == "view":
+            from inkproof.web import run_view
+            return run_view(args.job, {**_options(args, Path(args.job)), "view_dpi": args.view_dpi},
+                            frame_path=args.frame, webcam=not args.no_webcam, open_browser=not args.no_open,
+                            port=args.port, out_dir=args.out, verbose=args.verbose, stdout=stdout, stderr=stderr)
         if args.command == "demo":
             return commands.demo(args.output, stdout=stdout)
         if args.command == "doctor":

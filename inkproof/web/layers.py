@@ -1,0 +1,520 @@
+"""What the live viewer's server sends the browser: the job at view resolution, its static layers as
+float16 textures, the scene description, environments as float16 cubes (docs/viewer.md).
+
+Pure functions over the pipeline's own records (``Job``, ``StaticLayers``, ``Environment``); the
+HTTP side is ``inkproof.web.server``. Nothing here touches the network, and nothing writes files.
+
+Texture layout (all little-endian float16, row 0 = top of the page, channels last)::
+
+    layer          shape      channels                        where there is no metal
+    diffuse        H×W×4      rgb_diffuse (display linear), 1  (always defined)
+    f0_metallic    H×W×4      f0 (display linear rgb), metallic   0, 0, 0, 0
+    roughness      H×W×1      perceptual roughness r             1
+    normals        H×W×4      unit normal xyz (screen frame), 0  (None for flat paper)
+
+float16 keeps 11 significant bits: relative error ≤ 2⁻¹¹ ≈ 4.9e-4 (half an ulp), below one 10-bit
+display code anywhere on the curve, so the browser's proof shows no banding the float32 one lacks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from inkproof.errors import InputError
+from inkproof.job import Job
+
+#: Default resolution of the viewer's textures (dots per inch on the page): 150 dpi is one texel per
+#: CSS pixel at physical size on a 1.5× ("retina"-class) laptop panel (~150 px per inch).
+VIEW_DPI = 150.0
+#: Longest side of a layer texture: WebGL2 guarantees MAX_TEXTURE_SIZE ≥ 2048, every desktop GPU
+#: since ~2012 offers ≥ 4096; an A3 page at 150 dpi is 2480 texels long.
+MAX_TEXTURE_SIDE = 4096
+#: float16's largest finite value: anything beyond would become inf in the texture.
+FLOAT16_MAX = 65504.0
+#: Relative precision of float16 (half an ulp at 11 significant bits): what a layer round-trip keeps.
+FLOAT16_RTOL = 2.0 ** -11
+
+
+# ----------------------------------------------------------------------------------------------
+# The job at view resolution
+# ----------------------------------------------------------------------------------------------
+
+
+def view_shape(shape: tuple[int, int], dpi: tuple[float, float], *, view_dpi: float = VIEW_DPI,
+               max_side: int = MAX_TEXTURE_SIDE) -> tuple[int, int]:
+    """(height, width) in texels of a page of ``shape`` (H, W) px at ``dpi`` (x, y) shown at ``view_dpi``.
+
+    ========== ==================================================================================
+    Domain     ``shape`` ≥ (1, 1); ``dpi`` > 0; ``view_dpi`` > 0; ``max_side`` ≥ 1
+    Range      (h, w), each ≥ 1, never larger than ``shape`` (no upsampling: a coarser job is sent
+               as it is), longest side ≤ ``max_side``; the aspect ratio kept to rounding
+    ========== ==================================================================================
+
+    >>> view_shape((650, 1004), (300.0, 300.0))
+    (325, 502)
+    >>> view_shape((20000, 10000), (300.0, 300.0), view_dpi=300)
+    (4096, 2048)
+    """
+    h, w = (int(v) for v in shape)
+    if not (view_dpi > 0 and math.isfinite(view_dpi)):
+        raise InputError(f"view dpi must be a positive number, got {view_dpi!r}")
+    scale = min(1.0, view_dpi / float(dpi[0]), view_dpi / float(dpi[1]))
+    longest = max(h, w) * scale
+    if longest > max_side:
+        scale *= max_side / longest
+    return max(1, min(h, int(round(h * scale)))), max(1, min(w, int(round(w * scale))))
+
+
+def resample_job(job: Job, *, view_dpi: float = VIEW_DPI, max_side: int = MAX_TEXTURE_SIDE) -> Job:
+    """``job`` area-averaged to ``view_shape`` (a coverage plane's mean over each texel's footprint).
+
+    Domain: any ``Job``. Range: a ``Job`` with the same separations, float32 coverage in [0, 1],
+    resolution adjusted so the page keeps its size in mm exactly (dpi' = dpi · w' / w); the same job
+    object when no resampling is needed. Reference: OpenCV ``resize`` with ``INTER_AREA`` (box
+    filter with fractional overlaps at any ratio).
+    """
+    import cv2
+
+    h, w = job.shape
+    nh, nw = view_shape((h, w), job.dpi, view_dpi=view_dpi, max_side=max_side)
+    if (nh, nw) == (h, w):
+        return job
+    seps = tuple(dataclasses.replace(s, coverage=np.clip(
+        cv2.resize(np.ascontiguousarray(s.coverage), (nw, nh), interpolation=cv2.INTER_AREA), 0.0, 1.0
+    ).astype(np.float32)) for s in job.separations)
+    dpi = (job.dpi[0] * nw / w, job.dpi[1] * nh / h)
+    note = f"resampled for the live viewer from {w}×{h} px ({job.dpi[0]:g} dpi) to {nw}×{nh} (area average)"
+    return Job(seps, dpi, job.source, job.icc_profile, job.icc_description, job.notes + (note,))
+
+
+def resample_normals(normals: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray | None:
+    """An H×W×3 unit normal map area-averaged to ``shape`` (h, w) and renormalised; None stays None."""
+    import cv2
+
+    if normals is None or normals.shape[:2] == tuple(shape):
+        return normals
+    h, w = shape
+    n = cv2.resize(np.ascontiguousarray(normals, np.float32), (w, h), interpolation=cv2.INTER_AREA)
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    flat = np.array([0.0, 0.0, 1.0], np.float32)
+    return np.where(length > 1e-6, n / np.maximum(length, 1e-6), flat).astype(np.float32)
+
+
+def without_separations(job: Job, off) -> Job:
+    """``job`` with the separations named in ``off`` printed as no ink (coverage 0); the others and the
+    page geometry unchanged (so every layer keeps its size). Unknown names: InputError."""
+    off = set(off)
+    unknown = off - set(job.names)
+    if unknown:
+        raise InputError(f"the job has no separation {sorted(unknown)[0]!r} (it has {', '.join(job.names)})")
+    if not off:
+        return job
+    seps = tuple(dataclasses.replace(s, coverage=np.zeros_like(s.coverage)) if s.name in off else s
+                 for s in job.separations)
+    return Job(seps, job.dpi, job.source, job.icc_profile, job.icc_description, job.notes)
+
+
+# ----------------------------------------------------------------------------------------------
+# Ink overrides (the page's sliders)
+# ----------------------------------------------------------------------------------------------
+
+#: The ink parameters the viewer may change: API key → (Ink field, TOML key of the ink library).
+OVERRIDE_KEYS = {"roughness": ("roughness", "roughness"), "f0": ("metal_f0", "metal_f0"),
+                 "metal_fraction": ("metal_fraction", "metal_fraction")}
+
+
+def check_overrides(overrides, inks: dict) -> dict[str, dict]:
+    """Validate ``{separation: {"roughness": r, "f0": [r, g, b], "metal_fraction": m}}`` against the
+    job's resolved ``inks`` (separation → Ink) and key it by ink definition name (what an ink TOML
+    overrides). Values: roughness, metal_fraction and each f0 component numbers in [0, 1]; only
+    metallic inks. A value of None removes that ink's overrides. Anything else: InputError."""
+    if not isinstance(overrides, dict):
+        raise InputError("'inks' must be an object: separation name → {roughness, f0, metal_fraction}")
+    out: dict[str, dict] = {}
+    for sep, params in overrides.items():
+        if sep not in inks:
+            raise InputError(f"the job has no separation {sep!r} (it has {', '.join(inks)})")
+        ink = inks[sep]
+        if params is None:
+            out[ink.name] = {}
+            continue
+        if ink.kind != "metallic":
+            raise InputError(f"ink {sep!r} is not metallic: only metallic inks have roughness, f0, metal_fraction")
+        if not isinstance(params, dict) or not params:
+            raise InputError(f"ink {sep!r}: expected an object with roughness, f0 or metal_fraction")
+        checked = {}
+        for key, value in params.items():
+            if key not in OVERRIDE_KEYS:
+                raise InputError(f"ink {sep!r}: unknown parameter {key!r} (use {', '.join(OVERRIDE_KEYS)})")
+            if key == "f0":
+                if not (isinstance(value, list) and len(value) == 3 and all(_unit_number(v) for v in value)):
+                    raise InputError(f"ink {sep!r}: f0 must be three numbers in [0, 1], got {value!r}")
+                checked[key] = [float(v) for v in value]
+            else:
+                if not _unit_number(value):
+                    raise InputError(f"ink {sep!r}: {key} must be a number in [0, 1], got {value!r}")
+                checked[key] = float(value)
+        out[ink.name] = checked
+    return out
+
+
+def _unit_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= float(v) <= 1.0
+
+
+def merge_overrides(current: dict[str, dict], new: dict[str, dict]) -> dict[str, dict]:
+    """``new`` over ``current`` key by key (an empty dict for an ink clears it), as an ink TOML would."""
+    out = {k: dict(v) for k, v in current.items()}
+    for name, params in new.items():
+        if not params:
+            out.pop(name, None)
+        else:
+            out[name] = {**out.get(name, {}), **params}
+    return out
+
+
+def library_with_overrides(library, names, overrides: dict[str, dict]):
+    """An ``InkLibrary`` holding the inks ``names`` resolve to in ``library``, with ``overrides``
+    (keyed by ink definition name, API keys) applied; it resolves ``names`` exactly as ``library``
+    does (same inks, same aliases) and keeps its source files (for the digest)."""
+    from inkproof.inks import InkLibrary
+
+    resolved = library.resolve(names)
+    inks = {}
+    for ink in resolved.values():
+        params = overrides.get(ink.name, {})
+        changes = {OVERRIDE_KEYS[k][0]: (tuple(v) if k == "f0" else v) for k, v in params.items()}
+        inks[ink.name] = dataclasses.replace(ink, **changes) if changes else ink
+    return InkLibrary(inks.values(), library.sources)
+
+
+def overrides_toml(overrides: dict[str, dict], *, job: str) -> str:
+    """The ink overrides as an ink-library TOML (``inkproof.inks``: a later file overrides key by
+    key), readable by ``InkLibrary.load([path])`` and ``--inks FILE``."""
+    lines = [f"# Ink overrides saved by `inkproof view` for {job}.",
+             "# Use with: inkproof proof JOB --inks THIS_FILE (keys override the ink library key by key).", ""]
+    for name in sorted(overrides):
+        params = overrides[name]
+        if not params:
+            continue
+        lines.append(f"[{_toml_key(name)}]")
+        for key in sorted(params):
+            value = params[key]
+            text = "[" + ", ".join(repr(float(v)) for v in value) + "]" if key == "f0" else repr(float(value))
+            lines.append(f"{OVERRIDE_KEYS[key][1]} = {text}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _toml_key(name: str) -> str:
+    import json
+    bare = name and all(c.isascii() and (c.isalnum() or c in "-_") for c in name)
+    return name if bare else json.dumps(name)  # a JSON string is a TOML basic string
+
+
+# ----------------------------------------------------------------------------------------------
+# Layers and scene
+# ----------------------------------------------------------------------------------------------
+
+
+def _f16(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.clip(a, -FLOAT16_MAX, FLOAT16_MAX).astype("<f2"))
+
+
+def layer_arrays(static) -> dict[str, np.ndarray | None]:
+    """The static layers of ``render.StaticLayers`` as float16 textures (module docstring).
+
+    Domain: a ``StaticLayers``. Range: {"diffuse": H×W×4, "f0_metallic": H×W×4, "roughness": H×W×1,
+    "normals": H×W×4 or None}, little-endian float16, C-contiguous; the sparse gloss maps scattered
+    by ``gloss.index``; values beyond ±65504 clipped (never inf).
+    """
+    h, w = static.job.shape
+    n = h * w
+    g = static.gloss
+    diffuse = np.ones((n, 4), np.float32)
+    diffuse[:, :3] = static.rgb_diffuse.reshape(n, 3)
+    f0m = np.zeros((n, 4), np.float32)
+    f0m[g.index, :3] = g.f0
+    f0m[g.index, 3] = g.metallic
+    rough = np.ones((n, 1), np.float32)
+    rough[g.index, 0] = g.roughness
+    normals = None
+    if static.normals is not None:
+        normals = np.zeros((n, 4), np.float32)
+        normals[:, :3] = static.normals.reshape(n, 3)
+        normals = _f16(normals.reshape(h, w, 4))
+    return {"diffuse": _f16(diffuse.reshape(h, w, 4)), "f0_metallic": _f16(f0m.reshape(h, w, 4)),
+            "roughness": _f16(rough.reshape(h, w, 1)), "normals": normals}
+
+
+def display_encode(display: str) -> dict:
+    """The display for the shader: its XYZ → RGB matrix (for the hue clamp) and transfer curve.
+
+    Range: ``display_from_xyz_d50``: 3×3 rows (rgb_linear = M · xyz_d50, ``icc.display_from_xyz_d50``)
+    and the curve the encode inverts, as the ICC profile gives it (the *decoding* curve Y = f(X);
+    the shader applies its inverse exactly as ``color.display._inverse``):
+
+    * {"kind": "para", "function_type": t, "params": [g, a, b, c, d, e, f]} — ICC.1:2010
+      parametricCurveType; sRGB and Display P3: type 3 (the sRGB curve), Rec. 2020: type 3 (BT.709's);
+    * {"kind": "gamma", "params": [g]}; {"kind": "identity"};
+    * channels that differ: "params" is three lists and "function_type" three numbers (gamma and
+      identity channels then written as para type 0, which is the same curve);
+    * sampled (table) curves: {"kind": "table", "encode": [three lists]} — the encode sampled at 1024
+      equally spaced linear values, for linear interpolation.
+    """
+    from inkproof.color.display import _inverse, display_model
+
+    model = display_model(display)
+    matrix = [[float(v) for v in row] for row in np.asarray(model.display_from_xyz, np.float64)]
+    base = {"display": display, "display_from_xyz_d50": matrix}
+    curves = model.curves
+    if any(c.kind == "table" for c in curves):
+        x = np.linspace(0.0, 1.0, 1024, dtype=np.float32)
+        return {"kind": "table", "encode": [[round(float(v), 7) for v in _inverse(c, x)] for c in curves], **base}
+
+    def one(curve) -> dict:
+        if curve.kind == "identity":
+            return {"kind": "identity"}
+        if curve.kind == "gamma":
+            return {"kind": "gamma", "params": [float(curve.params[0])]}
+        return {"kind": "para", "function_type": int(curve.function_type), "params": [float(p) for p in curve.params]}
+
+    def as_para(curve) -> tuple[int, list[float]]:
+        if curve.kind == "para":
+            return int(curve.function_type), [float(p) for p in curve.params]
+        g = float(curve.params[0]) if curve.kind == "gamma" else 1.0
+        return 0, [g, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+    channels = [one(c) for c in curves]
+    if all(c == channels[0] for c in channels):
+        return {**channels[0], **base}
+    paras = [as_para(c) for c in curves]
+    return {"kind": "para", "function_type": [t for t, _ in paras], "params": [p for _, p in paras], **base}
+
+
+def ink_summary(inks: dict) -> dict[str, dict]:
+    """Separation → what the page's ink controls show: the resolved ink's definition and, for
+    metallic inks, roughness, f0 (linear Rec. 709, as in the ink library) and metal_fraction."""
+    out = {}
+    for sep, ink in inks.items():
+        entry = {"definition": ink.name, "kind": ink.kind, "metallic": ink.kind == "metallic"}
+        if ink.kind == "metallic":
+            entry.update(roughness=float(ink.roughness), f0=[float(v) for v in ink.metal_f0],
+                         metal_fraction=float(ink.metal_fraction))
+        out[sep] = entry
+    return out
+
+
+def scene(static, inks: dict, *, version: int, job_name: str, separations_on: dict[str, bool],
+          environment: str, webcam: bool, frozen_frame: bool, default_eye_mm, ink_overrides: dict,
+          camera: dict, light_grid: tuple[int, int]) -> dict:
+    """The ``GET /api/scene`` JSON (docs/viewer.md) of the current static layers."""
+    from inkproof import render
+    from inkproof.gloss import dfg, environment as envmod
+
+    g = static.gloss
+    h, w = static.job.shape
+    face = render.face_size_for(g)
+    max_r = float(g.roughness.max()) if g.count else None
+    plan = dfg.plan_up_to(face, max_r)
+    layers = {name: {"url": f"/api/layer/{name}", "channels": ch}
+              for name, ch in (("diffuse", 4), ("f0_metallic", 4), ("roughness", 1))}
+    layers["normals"] = {"url": "/api/layer/normals", "channels": 4} if static.normals is not None else None
+    return {
+        "version": version,
+        "job": job_name,
+        "page_mm": [float(v) for v in static.job.size_mm],
+        "width": int(w), "height": int(h),
+        "dpi": [float(v) for v in static.job.dpi],
+        "display": static.settings.display,
+        "clamp": static.settings.clamp,
+        "view_model": static.settings.view_model,
+        "gloss_method": static.settings.gloss_method,
+        "layers": layers,
+        "metal_fraction_of_page": float(g.coverage_fraction()),
+        "max_roughness": max_r,
+        "face_size": int(face),
+        "prefilter_plan": [dataclasses.asdict(lv) for lv in plan],
+        "dfg": {"url": "/api/dfg", "size": int(dfg.DFG_SIZE)},
+        "inks": ink_summary(inks),
+        "ink_overrides": ink_overrides,
+        "separations": list(static.job.names),
+        "separations_on": dict(separations_on),
+        "environments": list(envmod.preset_names()),
+        "environment": environment,
+        "webcam": bool(webcam),
+        "frozen_frame": bool(frozen_frame),
+        "camera": dict(camera),
+        "default_eye_mm": [float(v) for v in default_eye_mm],
+        "screen": {"px_per_mm": None},
+        "light_grid": [int(v) for v in light_grid],
+        "display_encode": display_encode(static.settings.display),
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# Environments
+# ----------------------------------------------------------------------------------------------
+
+
+def light_json(light) -> dict:
+    """A ``Light`` as JSON: direction (unit, screen frame), rgb_linear, solid_angle_sr."""
+    return {"direction": [float(v) for v in light.direction],
+            "rgb_linear": [float(v) for v in light.rgb_linear],
+            "solid_angle_sr": float(light.solid_angle_sr)}
+
+
+def cube_f16(environment) -> np.ndarray:
+    """Level 0 of an ``Environment`` as the viewer's cube texture: 6×n×n×4 little-endian float16
+    (rgb radiance, 1), OpenGL face order and orientation as ``gloss.environment``."""
+    level = environment.levels[0]
+    out = np.ones(level.shape[:3] + (4,), np.float32)
+    out[..., :3] = level
+    return _f16(out)
+
+
+def sniff_environment(data: bytes) -> str:
+    """The kind of an uploaded environment file by its first bytes: "hdr", "exr", "png" or "jpeg"."""
+    if data.startswith((b"#?RADIANCE", b"#?RGBE")):
+        return "hdr"
+    if data.startswith(b"\x76\x2f\x31\x01"):
+        return "exr"
+    if data.startswith(b"\x89PNG\r\n\x1a\n"):
+        return "png"
+    if data.startswith(b"\xff\xd8\xff"):
+        return "jpeg"
+    raise InputError("not an environment image: expected a Radiance .hdr, OpenEXR, PNG or JPEG file")
+
+
+def environment_from_bytes(data: bytes, *, face_size: int, name: str = "upload"):
+    """An ``Environment`` from an uploaded file's bytes, decoded in memory.
+
+    ======== ===================================================================================
+    Domain   Radiance .hdr (decoded by OpenCV from memory), OpenEXR (OpenImageIO's Python API has no
+             in-memory reader: written to a private 0700 temporary folder, read, deleted at once),
+             PNG / JPEG (8-bit sRGB; decoded to linear); ``face_size`` a power of two
+    Range    A 2:1 image: ``environment_from_equirect`` (linear radiance, normalised as every HDR
+             map); any other PNG / JPEG: ``environment_from_frame`` (a still webcam-like photo, the
+             paper's construction). ``source`` names the upload.
+    ======== ===================================================================================
+    """
+    import cv2
+
+    from inkproof.gloss import environment as envmod
+
+    kind = sniff_environment(data)
+    buf = np.frombuffer(data, np.uint8)
+    if kind == "hdr":
+        _check_hdr_size(data, name)
+        bgr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+        if bgr is None or bgr.ndim != 3 or bgr.dtype != np.float32:
+            raise InputError(f"{name}: cannot decode this Radiance .hdr file")
+        env = envmod.environment_from_equirect(np.ascontiguousarray(bgr[..., ::-1]), face_size=face_size)
+    elif kind == "exr":
+        env = envmod.environment_from_equirect(_read_exr_bytes(data, name), face_size=face_size)
+    else:
+        frame = decode_frame(data, what=name)
+        h, w = frame.shape[:2]
+        if abs(w - 2 * h) <= envmod.EQUIRECT_ASPECT_SLACK_PX:
+            env = envmod.environment_from_equirect(envmod.frame_to_rgb_linear(frame), face_size=face_size)
+        else:
+            env = envmod.environment_from_frame(frame, face_size=face_size)
+    return dataclasses.replace(env, source=f"uploaded {name}: {env.source}")
+
+
+def _check_hdr_size(data: bytes, name: str) -> None:
+    """Refuse a Radiance file whose resolution line (``-Y H +X W``, after the header's blank line)
+    is missing or declares more than ``MAX_IMAGE_PIXELS``."""
+    import re
+
+    m = re.search(rb"\n\n[-+][XY] (\d+) [-+][XY] (\d+)\s", data[:65536])
+    if m is None:
+        raise InputError(f"{name}: no resolution line in the Radiance .hdr header")
+    h, w = int(m.group(1)), int(m.group(2))
+    if h * w > MAX_IMAGE_PIXELS:
+        raise InputError(f"{name}: {w}×{h} px is larger than {MAX_IMAGE_PIXELS} px")
+
+
+def _read_exr_bytes(data: bytes, name: str) -> np.ndarray:
+    import os
+    import shutil
+    import tempfile
+
+    from inkproof.io.images import read_image_float
+
+    folder = tempfile.mkdtemp(prefix="inkproof-env-")  # mode 0700: only this user can look in
+    try:
+        path = Path(folder) / "upload.exr"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        try:
+            return read_image_float(path)
+        except InputError as e:
+            raise InputError(f"{name}: {str(e).split(': ', 1)[-1]}") from None
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+#: Largest camera frame / uploaded photo accepted, in pixels: 4096 × 4096 (a 16 Mpx still). A posted
+#: camera frame is ~320 × 240; the cap keeps a small compressed file from decoding into gigabytes.
+MAX_IMAGE_PIXELS = 4096 * 4096
+
+
+def _check_image_size(data: bytes, what: str) -> None:
+    """Refuse PNG / JPEG data whose header declares more than ``MAX_IMAGE_PIXELS`` (read lazily by
+    Pillow: the pixels are not decoded here)."""
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            w, h = im.size
+    except (UnidentifiedImageError, OSError, ValueError, Image.DecompressionBombError):
+        raise InputError(f"{what}: not a readable JPEG or PNG image") from None
+    if w * h > MAX_IMAGE_PIXELS:
+        raise InputError(f"{what}: {w}×{h} px is larger than {MAX_IMAGE_PIXELS} px")
+
+
+def decode_frame(data: bytes, *, what: str = "frame") -> np.ndarray:
+    """A posted camera frame (JPEG or PNG bytes) decoded in memory to ``frame_bgr`` (H×W×3 uint8,
+    OpenCV order; 16-bit PNGs and alpha handled by ``io.camera.as_frame_bgr``). Never touches disk.
+    Anything else — empty, another format, corrupt, larger than ``MAX_IMAGE_PIXELS`` — InputError."""
+    import cv2
+
+    from inkproof.io.camera import as_frame_bgr
+
+    if not data:
+        raise InputError(f"{what}: empty body (expected a JPEG or PNG image)")
+    if not data.startswith((b"\xff\xd8\xff", b"\x89PNG\r\n\x1a\n")):
+        raise InputError(f"{what}: not a JPEG or PNG image")
+    _check_image_size(data, what)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None or image.size == 0:
+        raise InputError(f"{what}: cannot decode the image (truncated or corrupt)")
+    return as_frame_bgr(image, source=what)
+
+
+def read_view_job(job_path, opts: dict, *, view_dpi: float = VIEW_DPI) -> Job:
+    """Read a job as ``inkproof proof`` does (``io.read_job``) and bring it to view resolution:
+    PDFs and 1-bit plates are rasterised / descreened at ``view_dpi`` directly; contone TIFFs are
+    area-averaged (:func:`resample_job`), as is anything still longer than ``MAX_TEXTURE_SIDE``."""
+    from inkproof.io import read_job
+
+    path = Path(job_path)
+    contone = path.is_file() and path.suffix.lower() in (".tif", ".tiff")
+    job = read_job(path, spot_names=opts.get("spot_names"), page=int(opts.get("page") or 1),
+                   dpi=None if contone else float(view_dpi), pdf_engine=opts.get("pdf_engine") or "mupdf",
+                   box=opts.get("box") or "trim", timeout=float(opts.get("gs_timeout") or 300.0))
+    return resample_job(job, view_dpi=view_dpi)
+
+
+__all__ = ["FLOAT16_RTOL", "MAX_TEXTURE_SIDE", "VIEW_DPI", "check_overrides", "cube_f16",
+           "decode_frame", "display_encode", "environment_from_bytes", "layer_arrays", "library_with_overrides",
+           "light_json", "merge_overrides", "overrides_toml", "read_view_job", "resample_job",
+           "resample_normals", "scene", "sniff_environment", "view_shape", "without_separations"]

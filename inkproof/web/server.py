@@ -1,0 +1,877 @@
+"""The live viewer's local HTTP server (``inkproof view``; protocol and security: docs/viewer.md).
+
+One :class:`ViewServer` per run: it holds the job's static layers (computed once by
+``render.prepare`` at view resolution, recomputed when the page changes an ink), the head and light
+trackers fed by the page's camera frames, and what the page reported back. It listens on
+127.0.0.1 only, on a free port, and answers only requests that carry the run's random token, name
+this server as ``Host`` and come from a loopback address. From disk it serves only the files that
+were in its static folder and the package's ``shaders/`` at start-up (a whitelist; no path from a
+request is ever joined onto a folder). Camera frames are decoded in memory and never written.
+
+    srv = ViewServer.for_job("card.tif", opts).start()
+    print(srv.url)          # http://127.0.0.1:PORT/?token=...
+    ...
+    srv.stop()
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import dataclasses
+import hmac
+import http.cookies
+import ipaddress
+import json
+import math
+import os
+import secrets
+import sys
+import threading
+import time
+import traceback
+from collections import OrderedDict
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from urllib.parse import parse_qs
+
+import numpy as np
+
+from inkproof.errors import InkproofError, InputError, OutputError
+from inkproof.web import layers as L
+
+HOST = "127.0.0.1"
+TOKEN_PARAM = "token"
+TOKEN_HEADER = "X-Inkproof-Token"
+TOKEN_COOKIE = "inkproof_token"
+#: Largest request body: a 4096² RGBA8 pixel report (64 MiB) or an HDR environment of that size.
+MAX_BODY_BYTES = 64 * 2 ** 20
+#: Largest posted camera frame: a 1920×1080 JPEG is ~0.5 MB, a 640×480 PNG ~0.6 MB.
+MAX_FRAME_BYTES = 8 * 2 ** 20
+#: Largest JSON body (ink settings, reports, a save-proof request with a base64 frame).
+MAX_JSON_BYTES = 16 * 2 ** 20
+#: Reports kept (the oldest goes first) and the pixel bytes kept in all (a test suite's readbacks).
+MAX_REPORTS = 32
+MAX_PIXEL_REPORT_BYTES = 256 * 2 ** 20
+#: An idle keep-alive connection is closed after this many seconds (its thread then ends).
+CONNECTION_TIMEOUT_S = 30.0
+#: What the page asks the camera for (docs/viewer.md: small frames at camera rate are enough for
+#: the Haar tracker, which downscales to 320 px anyway, and for the 16×12 light grid).
+CAMERA = {"frame_width": 320, "frame_height": 240, "fps": 15}
+
+CSP = ("default-src 'self'; img-src 'self' blob: data:; media-src 'self' blob: mediastream:; "
+       "object-src 'none'; base-uri 'none'; frame-ancestors 'none'; form-action 'self'")
+CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+                 ".mjs": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8",
+                 ".glsl": "text/plain; charset=utf-8", ".vert": "text/plain; charset=utf-8",
+                 ".frag": "text/plain; charset=utf-8", ".json": "application/json",
+                 ".svg": "image/svg+xml", ".png": "image/png", ".ico": "image/x-icon",
+                 ".txt": "text/plain; charset=utf-8", ".md": "text/plain; charset=utf-8"}
+SHADER_SUFFIXES = (".glsl", ".vert", ".frag")
+OCTET = "application/octet-stream"
+JSON = "application/json"
+
+DEFAULT_STATIC_DIR = Path(__file__).resolve().parent / "static"
+
+
+class HttpError(Exception):
+    """A refusal: status and a one-line reason (the whole response body)."""
+
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = int(status)
+        self.message = " ".join(str(message).split())
+
+
+# ----------------------------------------------------------------------------------------------
+# What may be served from disk
+# ----------------------------------------------------------------------------------------------
+
+
+def whitelist(static_dir: Path | None, shaders_dir: Path | None) -> dict[str, Path]:
+    """URL path → file, for every regular file under ``static_dir`` (as ``/static/<rel>``, and its
+    ``index.html`` also as ``/``) and every shader file under ``shaders_dir`` (``/shaders/<rel>``).
+
+    Built once at start-up. Skipped: dotfiles and dot-folders, symlinks, anything whose resolved
+    path leaves its folder, file types without a content type here. A request path is looked up in
+    this mapping as it arrives (no decoding, no normalisation): ``/static/../x`` or ``/%2e%2e/x``
+    are simply not keys.
+    """
+    out: dict[str, Path] = {}
+    for prefix, folder, suffixes in (("/static/", static_dir, tuple(CONTENT_TYPES)),
+                                     ("/shaders/", shaders_dir, SHADER_SUFFIXES)):
+        if folder is None or not Path(folder).is_dir():
+            continue
+        root = Path(folder).resolve()
+        for dirpath, dirnames, filenames in os.walk(root, followlinks=False):
+            dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+            for name in sorted(filenames):
+                path = Path(dirpath) / name
+                if name.startswith(".") or path.is_symlink() or not path.is_file():
+                    continue
+                if path.suffix.lower() not in suffixes or root not in path.resolve().parents:
+                    continue
+                out[prefix + path.relative_to(root).as_posix()] = path
+    if "/static/index.html" in out:
+        out["/"] = out["/static/index.html"]
+    return out
+
+
+def is_loopback(address: str) -> bool:
+    """True for 127.0.0.0/8, ::1 and IPv4-mapped loopback; False for anything else or garbage."""
+    try:
+        ip = ipaddress.ip_address(address.split("%", 1)[0])
+    except ValueError:
+        return False
+    if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
+        ip = ip.ipv4_mapped
+    return ip.is_loopback
+
+
+# ----------------------------------------------------------------------------------------------
+# The server
+# ----------------------------------------------------------------------------------------------
+
+
+class ViewServer:
+    """State of one viewer run (a class because it has state: layers, trackers, reports).
+
+    Build with :meth:`for_job`; :meth:`start` serves in a daemon thread; :meth:`stop` ends it and
+    drops the last camera frame. Thread-safe: requests are served concurrently.
+    """
+
+    def __init__(self, job, opts: dict, *, frame=None, webcam: bool = True, out_dir=".", port: int = 0,
+                 static_dir: Path | None = None, verbose: bool = False, normals=None):
+        from inkproof import render
+        from inkproof.gloss import environment as envmod
+        from inkproof.inks import InkLibrary
+        from inkproof.resources import shaders_dir
+
+        opts = _with_defaults(opts)
+        self.opts = opts
+        self.webcam = bool(webcam)
+        self.verbose = bool(verbose)
+        self.out_dir = _check_out_dir(out_dir)
+        self.token = secrets.token_urlsafe(32)
+        self._token_bytes = self.token.encode("ascii")
+        self._base_job = job
+        self._normals = normals
+        self._frozen = frame
+        self.settings = render.RenderSettings(
+            press=str(opts["press"]), intent=opts["intent"], display=opts["display"], clamp=opts["clamp"],
+            view_model=opts["view_model"], gloss_method="split-sum",
+            ink_files=tuple(str(p) for p in opts["inks"] or ()))
+        self._library = InkLibrary.load(self.settings.ink_files)
+        self._library.resolve(job.names, source=job.source)  # unknown inks: InkError before serving
+        self._overrides: dict[str, dict] = {}
+        self._off: set[str] = set()
+        self._version = 0
+        self._lock = threading.RLock()  # layers, scene, environments
+        env_opt = opts.get("env")
+        self._env_file = None
+        if env_opt and env_opt not in envmod.preset_names():
+            self._env_file = str(env_opt)
+            envmod.load_environment(self._env_file, face_size=16)  # a bad --env fails now, one line
+        self.environment_name = "file" if self._env_file else (env_opt or "studio")
+        eye = opts.get("eye")
+        from inkproof.tracking import DEFAULT_EYE_MM, HeadTracker
+        self.default_eye_mm = tuple(float(v) for v in (eye if eye is not None else DEFAULT_EYE_MM))
+        if len(self.default_eye_mm) != 3 or not all(map(math.isfinite, self.default_eye_mm)) \
+                or self.default_eye_mm[2] <= 0:
+            raise InputError(f"--eye must be finite and in front of the screen (z > 0), got {eye!r}")
+        self._rebuild()
+
+        self._track_lock = threading.Lock()  # trackers, last frame, eye and light
+        self._head = HeadTracker()
+        self._light_tracker = envmod.LightTracker(face_size=self._scene["face_size"])
+        self._t: float | None = None
+        self._last_frame = frame
+        self._last_light = None
+        self._eye_mm = self.default_eye_mm
+        self._uploaded = self._uploaded_bytes = None
+        self._uploaded_name = "upload"
+        self._env_cache: dict[tuple[str, int], tuple[bytes, dict]] = {}
+        self._dfg_bytes: bytes | None = None
+
+        self.reports: dict[str, dict] = OrderedDict()
+        self.pixel_reports: dict[str, np.ndarray] = OrderedDict()
+        self._reports_cv = threading.Condition()
+        self._save_lock = threading.Lock()
+
+        self._files = whitelist(DEFAULT_STATIC_DIR if static_dir is None else Path(static_dir), _shaders(shaders_dir))
+        self._httpd = _HTTPServer(port, self)
+        self.port = int(self._httpd.server_address[1])
+        self._allowed_hosts = {f"127.0.0.1:{self.port}", f"localhost:{self.port}"}
+        self._thread: threading.Thread | None = None
+
+    # --- construction ----------------------------------------------------------------------
+
+    @classmethod
+    def for_job(cls, job_path, opts: dict, *, frame_path=None, webcam: bool = True, out_dir=".", port: int = 0,
+                static_dir: Path | None = None, verbose: bool = False) -> "ViewServer":
+        """Read ``job_path`` as ``inkproof proof`` does, at ``opts["view_dpi"]`` (default 150), and
+        bind the server (not serving yet). ``opts``: the CLI's proof options (``cli.PROOF_DEFAULTS``
+        keys; missing ones take their defaults). ``frame_path``: a still camera frame (image file or
+        camera index) used instead of the camera. Bad job, inks, frame, out dir or port:
+        ``InkproofError`` — nothing is listening then."""
+        opts = _with_defaults(opts)
+        view_dpi = opts["view_dpi"]
+        _check_out_dir(out_dir)
+        if opts.get("sweep"):
+            raise InputError("--sweep is for inkproof proof; the viewer shows every view live")
+        job = L.read_view_job(job_path, opts, view_dpi=view_dpi)
+        normals = None
+        if opts.get("normal_map"):
+            from inkproof.commands import _normals
+            normals = _normals(opts["normal_map"], job.shape)
+            _check_normals_aspect(normals, job, opts["normal_map"])
+            normals = L.resample_normals(normals, job.shape)
+        frame = None
+        if frame_path is not None:
+            from inkproof.io.camera import load_frame
+            frame = load_frame(str(frame_path))
+        return cls(job, opts, frame=frame, webcam=webcam, out_dir=out_dir, port=port, static_dir=static_dir,
+                   verbose=verbose, normals=normals)
+
+    # --- public API --------------------------------------------------------------------------
+
+    @property
+    def url(self) -> str:
+        return f"http://{HOST}:{self.port}/?{TOKEN_PARAM}={self.token}"
+
+    @property
+    def static(self):
+        """The ``render.StaticLayers`` the page is being served now."""
+        with self._lock:
+            return self._static
+
+    @property
+    def files(self) -> dict[str, Path]:
+        """The whitelist: URL path → file (read-only copy)."""
+        return dict(self._files)
+
+    def start(self) -> "ViewServer":
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._httpd.serve_forever, kwargs={"poll_interval": 0.2},
+                                            name=f"inkproof-view-{self.port}", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving, close the socket, drop the camera frame from memory."""
+        if self._thread is not None:
+            self._httpd.shutdown()
+            self._thread.join(timeout=5)
+            self._thread = None
+        self._httpd.server_close()
+        with self._track_lock:
+            self._last_frame = None
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    def wait_report(self, name: str, timeout_s: float) -> dict:
+        """The JSON posted to ``/api/report`` with this ``name``; TimeoutError if none in time."""
+        with self._reports_cv:
+            if not self._reports_cv.wait_for(lambda: name in self.reports, timeout=timeout_s):
+                raise TimeoutError(f"no report {name!r} within {timeout_s:g} s")
+            return self.reports[name]
+
+    def wait_pixels(self, name: str, timeout_s: float) -> np.ndarray:
+        """The H×W×4 uint8 posted to ``/api/report-pixels`` as ``name``; TimeoutError if none in time."""
+        with self._reports_cv:
+            if not self._reports_cv.wait_for(lambda: name in self.pixel_reports, timeout=timeout_s):
+                raise TimeoutError(f"no pixel report {name!r} within {timeout_s:g} s")
+            return self.pixel_reports[name]
+
+    # --- static layers -----------------------------------------------------------------------
+
+    def _rebuild(self) -> None:
+        """Recompute the static layers from the view-resolution job with the current ink overrides
+        and separations; bump the scene version."""
+        from inkproof import render
+
+        with self._lock:
+            job = L.without_separations(self._base_job, self._off)
+            library = L.library_with_overrides(self._library, job.names, self._overrides)
+            static = render.prepare(job, self.settings, library=library, normals=self._normals)
+            provenance = {**static.provenance, "viewer": {
+                "view_dpi": self.opts["view_dpi"], "ink_overrides": self._overrides,
+                "separations_off": sorted(self._off)}}
+            static = dataclasses.replace(static, provenance=provenance)
+            arrays = L.layer_arrays(static)
+            self._version += 1
+            inks = library.resolve(job.names)
+            scene = L.scene(static, inks, version=self._version, job_name=Path(str(job.source)).name,
+                            separations_on={n: n not in self._off for n in job.names},
+                            environment=self.environment_name, webcam=self.webcam,
+                            frozen_frame=self._frozen is not None, default_eye_mm=self.default_eye_mm,
+                            ink_overrides=self._overrides, camera=CAMERA, light_grid=(16, 12))
+            self._static, self._inks, self._scene = static, inks, scene
+            self._layers = {k: (None if a is None else (a.tobytes(), a.shape)) for k, a in arrays.items()}
+            if hasattr(self, "_light_tracker") and self._light_tracker.face_size != scene["face_size"]:
+                from inkproof.gloss.environment import LightTracker
+                with self._track_lock:
+                    self._light_tracker = LightTracker(face_size=scene["face_size"])
+                    self._last_light = None
+
+    def scene(self) -> dict:
+        with self._lock:
+            return json.loads(json.dumps(self._scene))
+
+    # --- environments ------------------------------------------------------------------------
+
+    def _face_size(self) -> int:
+        with self._lock:
+            return int(self._scene["face_size"])
+
+    def _environment(self, spec: str, frame_b64: str | None = None):
+        """The Environment ``spec`` names: "webcam", "preset:NAME" (or a bare preset name), "file"
+        (the --env file), "uploaded". (environment, provenance note)."""
+        from inkproof.gloss import environment as envmod
+
+        n = self._face_size()
+        if spec == "webcam":
+            frame, light = self._frame_for_proof(frame_b64)
+            return envmod.environment_from_frame(frame, face_size=n, light=light)
+        if spec == "uploaded":
+            if self._uploaded is None:
+                raise InputError("no environment has been uploaded yet")
+            raw = self._uploaded
+            return raw if raw.face_size == n else L.environment_from_bytes(self._uploaded_bytes, face_size=n,
+                                                                            name=self._uploaded_name)
+        if spec == "file":
+            if self._env_file is None:
+                raise InputError("no --env file was given")
+            return envmod.load_environment(self._env_file, face_size=n)
+        name = spec.split(":", 1)[1] if spec.startswith("preset:") else spec
+        if name not in envmod.preset_names():
+            raise InputError(f"unknown environment {spec!r}: use webcam, uploaded, file or preset:NAME "
+                             f"({', '.join(envmod.preset_names())})")
+        return envmod.environment_from_preset(name, face_size=n)
+
+    def _frame_for_proof(self, frame_b64: str | None):
+        if frame_b64:
+            try:
+                data = base64.b64decode(frame_b64.split(",", 1)[-1] if frame_b64.startswith("data:") else frame_b64,
+                                        validate=True)
+            except (binascii.Error, ValueError):
+                raise InputError("save-proof: 'frame' is not valid base64") from None
+            frame = L.decode_frame(data, what="save-proof frame")
+        else:
+            with self._track_lock:
+                frame = self._last_frame
+            if frame is None:
+                raise InputError("no camera frame yet: post one to /api/frame or pass 'frame' (base64 JPEG)")
+        with self._track_lock:
+            light = self._last_light
+        return frame, light
+
+    def _environment_response(self, env) -> tuple[bytes, dict]:
+        cube = L.cube_f16(env)
+        headers = {"X-Inkproof-Light": json.dumps(L.light_json(env.light)),
+                   "X-Inkproof-Face-Size": str(env.face_size),
+                   "X-Inkproof-Shape": ",".join(str(v) for v in cube.shape)}
+        return cube.tobytes(), headers
+
+    # --- frames --------------------------------------------------------------------------------
+
+    def post_frame(self, body: bytes, frame_time_ms: str | None, *, still: bool = False) -> dict:
+        """Decode one camera frame in memory, run the head and light trackers on it. ``still``: a
+        single still frame (``--frame``): the batch path's pure ``locate_head`` and the frame's own
+        light instead of the trackers (whose eye eases in over several frames)."""
+        from inkproof.tracking import NOMINAL_FPS, locate_head, next_frame_time
+
+        start = time.perf_counter()
+        frame = L.decode_frame(body)
+        if still:
+            from inkproof.gloss.environment import environment_from_frame
+            pose = locate_head(frame)
+            light = environment_from_frame(frame, face_size=self._face_size()).light
+            with self._track_lock:
+                self._last_frame, self._last_light = frame, light
+                self._eye_mm = tuple(float(v) for v in pose.eye_mm)
+            return self._frame_answer(pose, light, frame_time_ms, start)
+        t_s = None
+        if frame_time_ms is not None:
+            try:
+                t_s = float(frame_time_ms) / 1000.0
+            except ValueError:
+                raise InputError(f"X-Frame-Time must be a number of milliseconds, got {frame_time_ms!r}") from None
+            if not math.isfinite(t_s):
+                t_s = None
+        with self._track_lock:
+            if t_s is not None and self._t is not None and not t_s > self._t:
+                t_s = None  # not after the last frame: the trackers' own clock (one nominal frame on)
+            t = next_frame_time(self._t, t_s, NOMINAL_FPS)
+            pose = self._head.update(frame, t)
+            light = self._light_tracker.update(frame, t)
+            self._t = t
+            self._last_frame = frame
+            self._last_light = light
+            self._eye_mm = tuple(float(v) for v in pose.eye_mm)
+        return self._frame_answer(pose, light, frame_time_ms, start)
+
+    @staticmethod
+    def _frame_answer(pose, light, frame_time_ms, start: float) -> dict:
+        return {"eye_mm": [float(v) for v in pose.eye_mm], "found": bool(pose.found),
+                "raw_eye_mm": None if pose.raw_eye_mm is None else [float(v) for v in pose.raw_eye_mm],
+                "face_px": None if pose.face_px is None else [int(v) for v in pose.face_px],
+                "light": L.light_json(light), "frame_time": _echo_time(frame_time_ms),
+                "server_ms": round((time.perf_counter() - start) * 1000.0, 3)}
+
+    # --- inks ----------------------------------------------------------------------------------
+
+    def post_inks(self, body: dict) -> dict:
+        with self._lock:
+            overrides = self._overrides
+            if "inks" in body:
+                overrides = L.merge_overrides(overrides, L.check_overrides(body["inks"], self._inks))
+            off = set(self._off)
+            seps = body.get("separations", {})
+            if not isinstance(seps, dict) or not all(isinstance(v, bool) for v in seps.values()):
+                raise InputError("'separations' must be an object: separation name → true / false")
+            for name, on in seps.items():
+                if name not in self._base_job.names:
+                    raise InputError(f"the job has no separation {name!r} (it has {', '.join(self._base_job.names)})")
+                (off.discard if on else off.add)(name)
+            self._overrides, self._off = overrides, off
+            self._rebuild()
+            return self.scene()
+
+    def save_inks(self, body: dict) -> dict:
+        from inkproof.output import _atomic
+
+        with self._lock:
+            overrides = self._overrides
+            if body.get("inks") is not None:
+                overrides = L.merge_overrides({}, L.check_overrides(body["inks"], self._inks))
+            stem = Path(str(self._base_job.source)).stem
+        text = L.overrides_toml(overrides, job=Path(str(self._base_job.source)).name)
+        with self._save_lock:
+            path = _unique(self.out_dir, f"{stem}-inks", ".toml")
+            _atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+        return {"path": str(path), "inks": overrides}
+
+    # --- save proof ----------------------------------------------------------------------------
+
+    def save_proof(self, body: dict) -> dict:
+        from inkproof.commands import ViewSetup, render_to_file
+
+        with self._lock:
+            static = self._static
+            scene = self._scene
+        clamp = body.get("clamp", static.settings.clamp)
+        view_model = body.get("view_model", static.settings.view_model)
+        if clamp not in ("hue", "clip"):
+            raise InputError(f"clamp must be hue or clip, got {clamp!r}")
+        if view_model not in ("per-pixel", "directional"):
+            raise InputError(f"view_model must be per-pixel or directional, got {view_model!r}")
+        with self._track_lock:
+            has_frame, eye_now = self._last_frame is not None, self._eye_mm
+        spec = body.get("environment") or ("webcam" if has_frame or body.get("frame") else scene["environment"])
+        if not isinstance(spec, str):
+            raise InputError("environment must be a string: webcam, uploaded, file or preset:NAME")
+        eye = body.get("eye_mm", list(eye_now))
+        if not (isinstance(eye, list) and len(eye) == 3
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in eye)):
+            raise InputError(f"eye_mm must be three numbers (mm), got {eye!r}")
+        env = self._environment(spec, body.get("frame"))
+        view_static = dataclasses.replace(static, settings=dataclasses.replace(
+            static.settings, clamp=clamp, view_model=view_model))
+        setup = ViewSetup(env, tuple(float(v) for v in eye), str(body.get("eye_source") or "viewer (inkproof view)"))
+        extra = {"clamp": clamp, "view_model": view_model, "environment_option": spec,
+                 "webcam": "browser camera" if spec == "webcam" else None, "scene_version": scene["version"]}
+        stem = Path(str(static.job.source)).stem
+        with self._save_lock:
+            path = _unique(self.out_dir, f"{stem}-view-{time.strftime('%Y%m%d-%H%M%S')}", ".png")
+            render_to_file(view_static, setup, path, bits=int(self.opts.get("bits") or 8), extra=extra)
+        return {"path": str(path)}
+
+    # --- reports -------------------------------------------------------------------------------
+
+    def add_report(self, body: dict) -> dict:
+        name = body.get("name")
+        if not isinstance(name, str) or not name or len(name) > 200:
+            raise InputError("a report needs a 'name' (a string of 1–200 characters)")
+        with self._reports_cv:
+            self.reports.pop(name, None)
+            self.reports[name] = body
+            while len(self.reports) > MAX_REPORTS:
+                self.reports.pop(next(iter(self.reports)))
+            self._reports_cv.notify_all()
+        return {"ok": True}
+
+    def add_pixels(self, query: dict, body: bytes) -> dict:
+        name = _one(query, "name")
+        try:
+            w, h = int(_one(query, "width")), int(_one(query, "height"))
+        except ValueError:
+            raise InputError("width and height must be whole numbers") from None
+        if not name or len(name) > 200 or w < 1 or h < 1:
+            raise InputError("report-pixels needs name, width ≥ 1 and height ≥ 1")
+        if len(body) != w * h * 4:
+            raise InputError(f"report-pixels: {len(body)} bytes is not {w}×{h}×4 RGBA8")
+        pixels = np.frombuffer(body, np.uint8).reshape(h, w, 4).copy()
+        with self._reports_cv:
+            self.pixel_reports.pop(name, None)
+            self.pixel_reports[name] = pixels
+            while len(self.pixel_reports) > MAX_REPORTS or (
+                    len(self.pixel_reports) > 1
+                    and sum(p.nbytes for p in self.pixel_reports.values()) > MAX_PIXEL_REPORT_BYTES):
+                self.pixel_reports.pop(next(iter(self.pixel_reports)))
+            self._reports_cv.notify_all()
+        return {"ok": True}
+
+    # --- request dispatch ----------------------------------------------------------------------
+
+    def authorised(self, query: dict, headers) -> bool:
+        """The token as ``token`` query parameter, ``X-Inkproof-Token`` header or ``inkproof_token``
+        cookie, compared in constant time (exact bytes: case matters)."""
+        candidates = list(query.get(TOKEN_PARAM, []))
+        if headers.get(TOKEN_HEADER) is not None:
+            candidates.append(headers.get(TOKEN_HEADER))
+        for raw in headers.get_all("Cookie") or []:
+            try:
+                jar = http.cookies.SimpleCookie(raw)
+            except http.cookies.CookieError:
+                continue
+            if TOKEN_COOKIE in jar:
+                candidates.append(jar[TOKEN_COOKIE].value)
+        ok = False
+        for c in candidates:
+            try:
+                ok |= hmac.compare_digest(c.encode("utf-8", "surrogateescape"), self._token_bytes)
+            except (UnicodeError, AttributeError):
+                continue
+        return ok
+
+    def host_allowed(self, host: str | None) -> bool:
+        return host is not None and host.strip().lower() in self._allowed_hosts
+
+    def dispatch(self, method: str, path: str, query: dict, headers, read_body):
+        """(status, body, content type, extra headers) for an authorised request."""
+        if method == "GET":
+            if path in self._files:
+                file = self._files[path]
+                try:
+                    data = file.read_bytes()
+                except OSError:
+                    raise HttpError(HTTPStatus.NOT_FOUND, "not found") from None
+                return 200, data, CONTENT_TYPES.get(file.suffix.lower(), OCTET), {}
+            if path == "/api/scene":
+                return 200, _json(self.scene()), JSON, {}
+            if path.startswith("/api/layer/"):
+                name = path[len("/api/layer/"):]
+                with self._lock:
+                    known, entry, version = name in self._layers, self._layers.get(name), self._version
+                if entry is None:
+                    raise HttpError(HTTPStatus.NOT_FOUND, f"layer {name!r} is not used by this job" if known
+                                    else f"no layer {name!r}")
+                data, shape = entry
+                return 200, data, OCTET, {"X-Inkproof-Version": str(version),
+                                          "X-Inkproof-Shape": ",".join(str(v) for v in shape)}
+            if path == "/api/dfg":
+                from inkproof.gloss.dfg import DFG_SIZE, dfg_table
+                if self._dfg_bytes is None:
+                    self._dfg_bytes = np.ascontiguousarray(dfg_table().astype("<f2")).tobytes()
+                return 200, self._dfg_bytes, OCTET, {"X-Inkproof-Shape": f"{DFG_SIZE},{DFG_SIZE},2"}
+            if path.startswith("/api/environment/"):
+                from inkproof.gloss.environment import preset_names
+                name = path[len("/api/environment/"):]
+                n = self._face_size()
+                if name not in preset_names() and not (name == "file" and self._env_file):
+                    raise HttpError(HTTPStatus.NOT_FOUND, f"no environment {name!r}")
+                key = (name, n)
+                with self._lock:
+                    hit = self._env_cache.get(key)
+                if hit is None:
+                    hit = self._environment_response(self._environment(name))
+                    with self._lock:
+                        self._env_cache[key] = hit
+                return (200, hit[0], OCTET, hit[1])
+            if path == "/api/frame-image":
+                if self._frozen is None:
+                    raise HttpError(HTTPStatus.NOT_FOUND, "no --frame was given")
+                import cv2
+                ok, png = cv2.imencode(".png", self._frozen)
+                return 200, png.tobytes(), "image/png", {}
+        elif method == "POST":
+            if path == "/api/frame":
+                still = _one(query, "still") in ("1", "true")
+                answer = self.post_frame(read_body(MAX_FRAME_BYTES), headers.get("X-Frame-Time"), still=still)
+                return 200, _json(answer), JSON, {}
+            if path == "/api/environment":
+                data = read_body(MAX_BODY_BYTES)
+                name = _filename(headers.get("X-Filename"))
+                env = L.environment_from_bytes(data, face_size=self._face_size(), name=name)
+                with self._lock:
+                    self._uploaded, self._uploaded_bytes, self._uploaded_name = env, data, name
+                body, hdrs = self._environment_response(env)
+                return 200, body, OCTET, hdrs
+            if path == "/api/inks":
+                return 200, _json(self.post_inks(_json_body(read_body(MAX_JSON_BYTES)))), JSON, {}
+            if path == "/api/save-inks":
+                return 200, _json(self.save_inks(_json_body(read_body(MAX_JSON_BYTES), empty_ok=True))), JSON, {}
+            if path == "/api/save-proof":
+                return 200, _json(self.save_proof(_json_body(read_body(MAX_JSON_BYTES), empty_ok=True))), JSON, {}
+            if path == "/api/report":
+                return 200, _json(self.add_report(_json_body(read_body(MAX_JSON_BYTES)))), JSON, {}
+            if path == "/api/report-pixels":
+                return 200, _json(self.add_pixels(query, read_body(MAX_BODY_BYTES))), JSON, {}
+        if path in _ROUTES:
+            raise HttpError(HTTPStatus.METHOD_NOT_ALLOWED, f"{method} is not allowed on {path}")
+        raise HttpError(HTTPStatus.NOT_FOUND, "not found")
+
+    def log(self, text: str) -> None:
+        if self.verbose:
+            print(f"inkproof view: {text}", file=sys.stderr, flush=True)
+
+
+_ROUTES = {"/api/scene", "/api/dfg", "/api/frame-image", "/api/frame", "/api/environment", "/api/inks",
+           "/api/save-inks", "/api/save-proof", "/api/report", "/api/report-pixels"}
+
+
+# ----------------------------------------------------------------------------------------------
+# HTTP plumbing
+# ----------------------------------------------------------------------------------------------
+
+
+class _HTTPServer(ThreadingHTTPServer):
+    daemon_threads = True
+    allow_reuse_address = False
+    block_on_close = False
+
+    def __init__(self, port: int, view: ViewServer):
+        self.view = view
+        try:
+            port = int(port)
+            if not 0 <= port <= 65535:
+                raise ValueError
+        except (TypeError, ValueError):
+            raise InputError(f"--port must be 0 (a free port) or 1–65535, got {port!r}") from None
+        try:
+            super().__init__((HOST, port), _Handler)
+        except OSError as e:
+            raise InputError(f"cannot listen on {HOST}:{port} ({e.strerror or e})") from None
+
+    def handle_error(self, request, client_address):  # a client that hung up: not our error
+        if self.view.verbose:
+            traceback.print_exc(file=sys.stderr)
+
+
+class _Handler(BaseHTTPRequestHandler):
+    protocol_version = "HTTP/1.1"
+    timeout = CONNECTION_TIMEOUT_S
+
+    def version_string(self):
+        return "inkproof-view"
+
+    # every method goes through one gate
+    def do_GET(self):
+        self._serve("GET")
+
+    def do_POST(self):
+        self._serve("POST")
+
+    def do_HEAD(self):
+        self._serve("HEAD")
+
+    def do_PUT(self):
+        self._serve("PUT")
+
+    def do_DELETE(self):
+        self._serve("DELETE")
+
+    def do_OPTIONS(self):
+        self._serve("OPTIONS")
+
+    def do_PATCH(self):
+        self._serve("PATCH")
+
+    def _serve(self, method: str) -> None:
+        view: ViewServer = self.server.view
+        authorised = False
+        self._body_read = False
+        try:
+            if not is_loopback(self.client_address[0]):
+                raise HttpError(HTTPStatus.FORBIDDEN, "only local connections are served")
+            if not view.host_allowed(self.headers.get("Host")):
+                raise HttpError(HTTPStatus.FORBIDDEN, "wrong Host header")
+            path, _, query_text = self.path.partition("?")  # as sent: no normalisation, no decoding
+            query = parse_qs(query_text, keep_blank_values=True)
+            if not view.authorised(query, self.headers):
+                raise HttpError(HTTPStatus.FORBIDDEN, "missing or wrong token")
+            authorised = True
+            if method not in ("GET", "POST"):
+                raise HttpError(HTTPStatus.METHOD_NOT_ALLOWED, f"{method} is not allowed")
+            status, body, ctype, headers = view.dispatch(method, path, query, self.headers, self._read_body)
+        except HttpError as e:
+            status, body, ctype, headers = e.status, (e.message + "\n").encode("utf-8"), "text/plain; charset=utf-8", {}
+        except InkproofError as e:
+            status, body, ctype, headers = 400, (str(e) + "\n").encode("utf-8"), "text/plain; charset=utf-8", {}
+        except Exception as e:  # a bug: one line to the page, the traceback only with --verbose
+            if view.verbose:
+                traceback.print_exc(file=sys.stderr)
+            status = 500
+            body, ctype, headers = f"internal error ({type(e).__name__})\n".encode("utf-8"), "text/plain; charset=utf-8", {}
+        if status >= 400 and method in ("POST", "PUT", "PATCH") and not getattr(self, "_body_read", False):
+            self.close_connection = True  # an unread body must not be taken for the next request
+        self._respond(status, body, ctype, headers, set_cookie=authorised, head=method == "HEAD")
+
+    def _read_body(self, limit: int) -> bytes:
+        length = self.headers.get("Content-Length")
+        if self.headers.get("Transfer-Encoding"):
+            raise HttpError(HTTPStatus.LENGTH_REQUIRED, "send the body with a Content-Length (no chunked encoding)")
+        if length is None:
+            raise HttpError(HTTPStatus.LENGTH_REQUIRED, "Content-Length required")
+        try:
+            n = int(length)
+            if n < 0:
+                raise ValueError
+        except ValueError:
+            raise HttpError(HTTPStatus.BAD_REQUEST, "bad Content-Length") from None
+        if n > limit:
+            raise HttpError(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"body of {n} bytes is over the {limit} byte limit")
+        chunks, left = [], n
+        while left > 0:
+            chunk = self.rfile.read(min(left, 1 << 20))
+            if not chunk:
+                raise HttpError(HTTPStatus.BAD_REQUEST, "body ended early")
+            chunks.append(chunk)
+            left -= len(chunk)
+        self._body_read = True
+        return b"".join(chunks)
+
+    def _respond(self, status: int, body: bytes, ctype: str, headers: dict, *, set_cookie: bool, head=False):
+        view: ViewServer = self.server.view
+        try:
+            self.send_response(status)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.send_header("Content-Security-Policy", CSP)
+            self.send_header("X-Content-Type-Options", "nosniff")
+            self.send_header("Referrer-Policy", "no-referrer")
+            self.send_header("Cross-Origin-Opener-Policy", "same-origin")
+            self.send_header("Cross-Origin-Resource-Policy", "same-origin")
+            if set_cookie:
+                self.send_header("Set-Cookie", f"{TOKEN_COOKIE}={view.token}; HttpOnly; SameSite=Strict; Path=/")
+            for k, v in headers.items():
+                self.send_header(k, v)
+            if self.close_connection:
+                self.send_header("Connection", "close")
+            self.end_headers()
+            if not head:
+                self.wfile.write(body)
+        except (BrokenPipeError, ConnectionResetError):
+            self.close_connection = True
+
+    def send_error(self, code, message=None, explain=None):
+        """http.server's own refusals (malformed request line, headers too long): one line, no HTML."""
+        self.close_connection = True
+        text = (" ".join(str(message or HTTPStatus(code).phrase).split()) + "\n").encode("utf-8")
+        self._respond(int(code), text, "text/plain; charset=utf-8", {}, set_cookie=False)
+
+    def log_message(self, format, *args):
+        self.server.view.log(f"{self.client_address[0]} {format % args}")
+
+
+# ----------------------------------------------------------------------------------------------
+# Helpers
+# ----------------------------------------------------------------------------------------------
+
+
+def _json(obj) -> bytes:
+    return json.dumps(obj, allow_nan=False).encode("utf-8")
+
+
+def _json_body(data: bytes, *, empty_ok: bool = False) -> dict:
+    if not data.strip() and empty_ok:
+        return {}
+    try:
+        obj = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"body is not JSON ({type(e).__name__})") from None
+    if not isinstance(obj, dict):
+        raise InputError("body must be a JSON object")
+    return obj
+
+
+def _one(query: dict, key: str) -> str:
+    values = query.get(key) or [""]
+    return values[0]
+
+
+def _echo_time(value: str | None):
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except ValueError:
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _filename(value: str | None) -> str:
+    """The uploaded file's name for messages and provenance (a base name, printable ASCII only)."""
+    name = Path(str(value or "upload")).name
+    name = "".join(c for c in name if c.isascii() and c.isprintable())[:120]
+    return name or "upload"
+
+
+def _unique(folder: Path, stem: str, suffix: str) -> Path:
+    path = folder / f"{stem}{suffix}"
+    k = 2
+    while path.exists():
+        path = folder / f"{stem}-{k}{suffix}"
+        k += 1
+    return path
+
+
+def _check_out_dir(out_dir) -> Path:
+    path = Path(out_dir)
+    if not path.is_dir():
+        raise OutputError("output folder does not exist", path)
+    if not os.access(path, os.W_OK):
+        raise OutputError("output folder is not writable", path)
+    return path.resolve()
+
+
+def _with_defaults(opts: dict) -> dict:
+    """The CLI's proof options with every missing (or None) key at its ``cli.PROOF_DEFAULTS`` value,
+    plus ``view_dpi`` (checked)."""
+    from inkproof.cli import PROOF_DEFAULTS
+
+    out = {**PROOF_DEFAULTS, "view_dpi": L.VIEW_DPI, **{k: v for k, v in opts.items() if v is not None}}
+    out["view_dpi"] = _view_dpi(out["view_dpi"])
+    return out
+
+
+def _view_dpi(value) -> float:
+    try:
+        dpi = float(L.VIEW_DPI if value is None else value)
+    except (TypeError, ValueError):
+        dpi = math.nan
+    if not (math.isfinite(dpi) and 10.0 <= dpi <= 1200.0):
+        raise InputError(f"--view-dpi must be a number from 10 to 1200, got {value!r}")
+    return dpi
+
+
+def _check_normals_aspect(normals, job, path) -> None:
+    """The normal map must have the job's aspect ratio (it is resampled to the view size)."""
+    nh, nw = normals.shape[:2]
+    h, w = job.shape
+    if abs(nw / nh - w / h) > 0.01 * (w / h):
+        raise InputError(f"normal map is {nw}×{nh} px: not the job's aspect ratio", path)
+
+
+def _shaders(shaders_dir) -> Path | None:
+    try:
+        return shaders_dir()
+    except FileNotFoundError:
+        return None
