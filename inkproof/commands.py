@@ -105,32 +105,61 @@ def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
 
 
 def _maybe_stream(job_path: str, output: str, opts: dict, *, stdout) -> int | None:
-    """Proof a large TIFF band by band (bounded memory); None when the whole-page path applies:
-    not a stripped TIFF, small enough to hold, or options the band path does not do (relief, sweep)."""
+    """Proof a large job band by band (bounded memory): a stripped CMYK TIFF, or the PDF page
+    ``--page`` (either engine). None when the whole-page path applies: another kind of job, small
+    enough to hold (``stream.should_stream``, unless ``--stream always``), or options the band path
+    does not do (relief, sweep)."""
     from inkproof import stream
-    from inkproof.io.tiff import looks_like_tiff
 
     if opts["stream"] == "never" or opts["sweep"] or opts["normal_map"]:
         return None
-    if not Path(job_path).is_file() or not looks_like_tiff(Path(job_path)):
+    source = _band_source(job_path, opts, always=opts["stream"] == "always")
+    if source is None:
         return None
-    try:
-        src = stream.TiffBandSource(job_path, spot_names=opts["spot_names"])
-    except InputError:
-        return None  # tiled, rotated or not CMYK: read_job says what is wrong, or reads it whole
-    if opts["stream"] != "always" and not stream.should_stream(src.shape):
-        return None
-    settings = _render_settings(opts)
-    setup = view_setup(opts, face_size=stream.face_size_for_inks(src.names, settings))
-    result = stream.stream_proof(job_path, output, settings=settings, environment=setup.environment,
-                                 eye_mm=setup.eye_mm, eye_source=setup.eye_source,
-                                 bits=int(opts["bits"]), spot_names=opts["spot_names"],
-                                 extra={"webcam": opts["webcam"], "env_option": opts["env"], "streamed": True})
+    with source:
+        settings = _render_settings(opts)
+        setup = view_setup(opts, face_size=stream.face_size_for_inks(source.names, settings))
+        result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
+                                     eye_mm=setup.eye_mm, eye_source=setup.eye_source, bits=int(opts["bits"]),
+                                     extra={"webcam": opts["webcam"], "env_option": opts["env"], "streamed": True})
     h, w = result.shape
     print(f"{output}: {w}×{h} px in {result.bands} bands, inks {', '.join(result.names)}, "
           f"metallic {100 * result.metallic_fraction:.1f} % of the page, eye "
           f"({', '.join(f'{v:.0f}' for v in setup.eye_mm)}) mm [{setup.eye_source}]", file=stdout)
     return ExitStatus.OK
+
+
+def _band_source(job_path: str, opts: dict, *, always: bool):
+    """An open band source for the job, or None (the whole-page path reads it, or says what is wrong).
+
+    The size test comes first and is cheap: a TIFF's header, a PDF page's boxes (nothing is drawn)."""
+    from inkproof import stream
+    from inkproof.io.tiff import looks_like_tiff
+
+    path = Path(job_path)
+    if not path.is_file():
+        return None
+    if stream.is_pdf(path):
+        from inkproof.io.pdf import DEFAULT_DPI, pdf_page_shape
+
+        dpi = DEFAULT_DPI if opts["dpi"] is None else float(opts["dpi"])
+        try:
+            shape = pdf_page_shape(path, dpi=dpi, page=int(opts["page"]), box=opts["box"])
+        except InputError:
+            return None  # read_job says what is wrong
+        if not always and not stream.should_stream(shape):
+            return None
+        return stream.PdfBandSource(path, dpi=dpi, page=int(opts["page"]), engine=opts["pdf_engine"],
+                                    box=opts["box"], timeout=float(opts["gs_timeout"]))
+    if not looks_like_tiff(path):
+        return None
+    try:
+        src = stream.TiffBandSource(job_path, spot_names=opts["spot_names"])
+    except InputError:
+        return None  # tiled, rotated or not CMYK: read_job says what is wrong, or reads it whole
+    if not always and not stream.should_stream(src.shape):
+        return None
+    return src
 
 
 def _render_settings(opts: dict):

@@ -3,8 +3,16 @@
 A B1 sheet at 300 dpi (8350 × 11811 px ≈ 98.6 Mpx) read as one float32 ``Job`` is 2 GB for CMYK
 and one spot ink alone, before any Lab, RGB or gloss array. Here the page is never held whole:
 
-    TIFF strips ──► band (rows r0…r1, raw samples) ──► coverage ──► proof pixels ──► scanlines r0…r1
-                    TiffBandSource.bands()                          proof_band()       ImageOutput
+    TIFF strips ─┐
+    PDF page ────┴─► band (rows r0…r1, raw samples) ──► coverage ──► proof pixels ──► scanlines r0…r1
+                     BandSource.bands()                              proof_band()      ImageOutput
+
+A ``BandSource`` is the page's metadata up front (shape, dpi, inks, profile, notes) and its raw
+integer samples band by band: ``TiffBandSource`` (a stripped CMYK + spot TIFF, strip by strip) and
+``PdfBandSource`` (a PDF page drawn strip by strip by MuPDF, or Ghostscript's tiffsep plates read
+strip by strip: ``inkproof.io.pdf.open_pdf_page``). Each interprets its file exactly as the
+whole-page reader does (``read_tiff``, ``read_pdf``), so a band's coverage equals the same rows of
+the whole-page ``Job``'s, bit for bit (tests/test_stream.py).
 
 Per band the pipeline is the one ``render`` runs on a whole page (``prepare`` → ``render_view`` →
 ``finish`` → ``output.quantize``), called on band-sized jobs, so the equations are the same code:
@@ -31,6 +39,9 @@ the ICC profile and settings ``output.write_image`` writes, renamed when complet
 
 Memory: one band of raw samples, its float pipeline and its output rows. ``BAND_PX`` bounds a band;
 the float path's temporaries are ≈ 250 bytes per spot pixel, so a band all metal stays < 300 MB.
+A PDF page adds MuPDF's display list and resource store, or (Ghostscript) nothing: its plates wait,
+compressed, in a temporary folder. Measured (tests/test_stream.py, ``INKPROOF_SLOW=1``): a B1 sheet
+at 300 dpi with CMYK + Gold, a third of it metal, peaks at ≈ 0.5 GB resident with either engine.
 """
 
 from __future__ import annotations
@@ -39,6 +50,7 @@ import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -48,8 +60,9 @@ from inkproof.inks import InkLibrary
 from inkproof.io import tiff as tiffio
 from inkproof.job import PROCESS_INKS, Job, Separation, SpotHint
 
-__all__ = ["BAND_PX", "STREAM_MIN_PX", "BandChannel", "TiffBandSource", "StreamResult", "face_size_for_inks",
-           "proof_band", "stream_proof", "should_stream"]
+__all__ = ["BAND_PX", "STREAM_MIN_PX", "BandChannel", "BandSource", "PdfBandSource", "TiffBandSource",
+           "StreamResult", "face_size_for_inks", "open_band_source", "proof_band", "stream_proof",
+           "should_stream"]
 
 #: Pixels per band (≈ 1 Mpx: 125 rows of a B1 sheet). Small enough that a band whose every pixel
 #: is metallic (the float path, ≈ 250 B/px of temporaries) stays well under the 1 GB budget, large
@@ -78,7 +91,95 @@ class BandChannel:
         return self.name in PROCESS_INKS
 
 
-class TiffBandSource:
+class BandSource(Protocol):
+    """What ``stream_proof`` and ``proof_band`` read from a job, band by band.
+
+    | member | meaning |
+    |---|---|
+    | path, shape, dpi | the job file; (H, W) px; (x, y) dots per inch |
+    | channels, names | the inks in print order: which raw sample each is, its polarity |
+    | maxval, n_samples, sample_dtype | raw samples are integers 0…maxval, n_samples per pixel |
+    | icc_profile, icc_description, notes | as the whole-page reader's ``Job`` has them |
+    | band_rows(max_px), bands(rows) | rows per band; (first row, rows × W × n_samples) top to bottom |
+    | band_job(raw), spot_mask(raw) | raw samples → ``Job`` coverage; pixels with spot ink |
+    | close() | release files and temporary plates (also as a context manager) |
+    """
+
+    path: Path
+    shape: tuple[int, int]
+    dpi: tuple[float, float]
+    channels: tuple[BandChannel, ...]
+    maxval: float
+    icc_profile: bytes | None
+    icc_description: str | None
+    notes: tuple[str, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]: ...
+
+    @property
+    def n_samples(self) -> int: ...
+
+    @property
+    def sample_dtype(self) -> type: ...
+
+    def band_rows(self, max_px: int = BAND_PX) -> int: ...
+
+    def bands(self, rows: int | None = None) -> Iterator[tuple[int, np.ndarray]]: ...
+
+    def band_job(self, raw: np.ndarray) -> Job: ...
+
+    def spot_mask(self, raw: np.ndarray) -> np.ndarray: ...
+
+    def close(self) -> None: ...
+
+
+class _RawBands:
+    """The part of a band source that only needs its channels: names, coverage, spot mask."""
+
+    path: Path
+    dpi: tuple[float, float]
+    channels: tuple[BandChannel, ...]
+    maxval: float
+    icc_profile: bytes | None
+    icc_description: str | None
+    notes: tuple[str, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.channels)
+
+    @property
+    def sample_dtype(self) -> type:
+        return np.uint16 if self.maxval > 255 else np.uint8
+
+    def band_job(self, raw: np.ndarray) -> Job:
+        """The band's raw samples (rows×W×S, or N×S) as a ``Job`` (coverage as the whole-page reader makes it)."""
+        planes = raw if raw.ndim == 3 else raw[None]
+        seps = tuple(Separation(c.name, tiffio._coverage(planes[..., c.sample], self.maxval, inverted=c.inverted),
+                                c.hint) for c in self.channels)
+        return Job(seps, self.dpi, self.path, self.icc_profile, self.icc_description, self.notes)
+
+    def spot_mask(self, raw: np.ndarray) -> np.ndarray:
+        """rows×W (or N) bool: pixels where any spot ink has coverage > 0 (coverage exactly as
+        ``_coverage`` computes it, so the mask equals the float path's)."""
+        mask = np.zeros(raw.shape[:-1], bool)
+        for c in self.channels:
+            if not c.is_process:
+                mask |= tiffio._coverage(raw[..., c.sample], self.maxval, inverted=c.inverted) > 0.0
+        return mask
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class TiffBandSource(_RawBands):
     """A CMYK + spot-channel TIFF read strip by strip: the page's metadata up front, then bands.
 
     Interprets the file exactly as ``inkproof.io.tiff.read_tiff`` does (same names, polarity,
@@ -96,8 +197,8 @@ class TiffBandSource:
          self.maxval, self._layout) = header
 
     @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(c.name for c in self.channels)
+    def n_samples(self) -> int:
+        return self._layout["samples"]
 
     def band_rows(self, max_px: int = BAND_PX) -> int:
         """Rows per band: a multiple of the strip height, at most ``max_px`` pixels (≥ one strip)."""
@@ -140,21 +241,73 @@ class TiffBandSource:
                             band[lo - r0:hi - r0, :, plane] = part[..., 0]
                 yield r0, band
 
-    def band_job(self, raw: np.ndarray) -> Job:
-        """The band's raw samples (rows×W×S, or N×S) as a ``Job`` (coverage as ``read_tiff`` makes it)."""
-        planes = raw if raw.ndim == 3 else raw[None]
-        seps = tuple(Separation(c.name, tiffio._coverage(planes[..., c.sample], self.maxval, inverted=c.inverted),
-                                c.hint) for c in self.channels)
-        return Job(seps, self.dpi, self.path, self.icc_profile, self.icc_description, self.notes)
 
-    def spot_mask(self, raw: np.ndarray) -> np.ndarray:
-        """rows×W (or N) bool: pixels where any spot ink has coverage > 0 (coverage exactly as
-        ``_coverage`` computes it, so the mask equals the float path's)."""
-        mask = np.zeros(raw.shape[:-1], bool)
-        for c in self.channels:
-            if not c.is_process:
-                mask |= tiffio._coverage(raw[..., c.sample], self.maxval, inverted=c.inverted) > 0.0
-        return mask
+class PdfBandSource(_RawBands):
+    """One PDF page rasterised band by band (``inkproof.io.pdf.open_pdf_page``): the page's metadata up
+    front (the plates, dpi, output-intent profile and notes ``read_pdf`` gives the page), then bands.
+
+    Raw samples are the engines' subtractive 8-bit plates (0 = no ink, 255 = solid), one sample per
+    ink in ``read_pdf``'s order, so ``band_job`` gives ``read_pdf``'s coverage bit for bit. Domain
+    and errors: ``read_pdf``'s for one page (``engine`` ``"mupdf"`` or ``"gs"``, ``box``, ``dpi``,
+    ``timeout`` for Ghostscript), except that pages past ``read_pdf``'s size limit are read too.
+    Holds MuPDF's display list or Ghostscript's temporary plates until ``close`` (or ``with``).
+    """
+
+    def __init__(self, path: str | Path, *, dpi: float | None = None, page: int = 1, engine: str = "mupdf",
+                 box: str = "trim", timeout: float | None = None):
+        from inkproof.io import pdf
+
+        self.path = Path(path)
+        self._pages = pdf.open_pdf_page(self.path, dpi=pdf.DEFAULT_DPI if dpi is None else dpi, page=page,
+                                        engine=engine, box=box,
+                                        timeout=pdf.GS_TIMEOUT_S if timeout is None else timeout)
+        p = self._pages
+        self.page = p.page
+        self.shape, self.dpi, self.notes = p.shape, p.dpi, p.notes
+        self.icc_profile, self.icc_description = p.icc_profile, p.icc_description
+        self.scratch = p.scratch  # Ghostscript's temporary plates (deleted by close), None for MuPDF
+        self.channels = tuple(BandChannel(n, i, False) for i, n in enumerate(p.names))
+        self.maxval = 255.0
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.channels)
+
+    def band_rows(self, max_px: int = BAND_PX) -> int:
+        """Rows per band: a multiple of the engine's strip height, at most ``max_px`` pixels (≥ one strip)."""
+        return self._pages.band_rows(max_px)
+
+    def bands(self, rows: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+        """(first row, raw samples rows×W×S uint8) per band, top to bottom."""
+        return self._pages.bands(rows or self.band_rows())
+
+    def close(self) -> None:
+        self._pages.close()
+
+
+def open_band_source(path: str | Path, *, spot_names: Sequence[str] | None = None, page: int = 1,
+                     dpi: float | None = None, pdf_engine: str = "mupdf", box: str = "trim",
+                     timeout: float | None = None) -> TiffBandSource | PdfBandSource:
+    """The band source for the job at ``path``: a PDF (``%PDF-`` header or ``.pdf``) → ``PdfBandSource``
+    (``page``, ``dpi``, ``pdf_engine``, ``box``, ``timeout``), anything else → ``TiffBandSource``
+    (``spot_names``). Raises what the source raises (``InputError`` naming the file)."""
+    path = Path(path)
+    if is_pdf(path):
+        return PdfBandSource(path, dpi=dpi, page=page, engine=pdf_engine, box=box, timeout=timeout)
+    return TiffBandSource(path, spot_names=spot_names)
+
+
+def is_pdf(path: Path) -> bool:
+    """True for a file that starts like a PDF, or a non-TIFF file named ``.pdf`` (``read_job``'s rule)."""
+    path = Path(path)
+    if not path.is_file() or tiffio.looks_like_tiff(path):
+        return False
+    try:
+        with path.open("rb") as f:
+            head = f.read(8)
+    except OSError:
+        return False
+    return head.startswith(b"%PDF") or path.suffix.lower() == ".pdf"
 
 
 def _read_header(path: Path, spot_names, spot_polarity):
@@ -288,7 +441,7 @@ def _at_page_positions(static: render.StaticLayers, page_index: np.ndarray, ctx:
     return replace(static, **changes)
 
 
-def proof_band(source: TiffBandSource, r0: int, raw: np.ndarray, ctx: _PageContext, *,
+def proof_band(source: BandSource, r0: int, raw: np.ndarray, ctx: _PageContext, *,
                fused: bool = True) -> tuple[np.ndarray, dict | None]:
     """Output code values rows×W×3 (uint8 or uint16) of the band starting at page row ``r0``, and the
     float path's provenance if it ran."""
@@ -317,7 +470,7 @@ def proof_band(source: TiffBandSource, r0: int, raw: np.ndarray, ctx: _PageConte
     return out.reshape(rows, w, 3), provenance
 
 
-def _fused_plain(source: TiffBandSource, flat: np.ndarray, plain: np.ndarray, ctx: _PageContext,
+def _fused_plain(source: BandSource, flat: np.ndarray, plain: np.ndarray, ctx: _PageContext,
                  out: np.ndarray) -> np.ndarray:
     """Fused CMYK → display codes for the spot-free pixels; returns which pixels it did (pixels that
     need the hue clamp, and all of them when the kernel cannot run, are left to the float path)."""
@@ -337,7 +490,7 @@ def _fused_plain(source: TiffBandSource, flat: np.ndarray, plain: np.ndarray, ct
 class _HeaderJob:
     """What ``render._press`` reads of a job (its embedded profile), for a source without planes."""
 
-    source_obj: TiffBandSource
+    source_obj: BandSource
 
     @property
     def icc_profile(self):
@@ -415,29 +568,45 @@ def should_stream(shape: tuple[int, int]) -> bool:
     return shape[0] * shape[1] >= STREAM_MIN_PX
 
 
-def stream_proof(job_path: str | Path, output: str | Path, *,
+def stream_proof(job: str | Path | BandSource, output: str | Path, *,
                  settings: render.RenderSettings = render.RenderSettings(),
                  environment, eye_mm=(0.0, 0.0, 500.0), eye_source: str = "default", bits: int = 8,
-                 spot_names: Sequence[str] | None = None, extra: dict | None = None,
-                 band_px: int = BAND_PX, fused: bool = True, library: InkLibrary | None = None,
+                 spot_names: Sequence[str] | None = None, page: int = 1, dpi: float | None = None,
+                 pdf_engine: str = "mupdf", box: str = "trim", timeout: float | None = None,
+                 extra: dict | None = None, band_px: int = BAND_PX, fused: bool = True,
+                 library: InkLibrary | None = None,
                  progress: Callable[[int, int], None] | None = None) -> StreamResult:
-    """Proof the TIFF job at ``job_path`` into ``output`` (PNG or TIFF) band by band.
+    """Proof ``job`` into ``output`` (PNG or TIFF) band by band.
 
-    ``environment``: an ``Environment``, or a callable ``face_size → Environment`` (called once with
-    ``face_size_for_inks``, as the CLI builds it with ``render.face_size_for``). ``eye_mm``: fixed for
-    the page. ``extra``: more settings to record (as ``commands.render_to_file``). ``progress(done,
-    total)`` after each band (rows). Writes what ``commands.render_to_file`` writes for the same job
-    and options: the same pixels (tests/test_stream.py states the tolerance), ICC profile and settings.
+    ``job``: a ``BandSource`` (left open), or the path of a TIFF or PDF job, opened with
+    ``open_band_source`` (``spot_names`` for a TIFF; ``page``, ``dpi``, ``pdf_engine``, ``box``,
+    ``timeout`` for a PDF) and closed when done. ``environment``: an ``Environment``, or a callable
+    ``face_size → Environment`` (called once with ``face_size_for_inks``, as the CLI builds it with
+    ``render.face_size_for``). ``eye_mm``: fixed for the page. ``extra``: more settings to record (as
+    ``commands.render_to_file``). ``progress(done, total)`` after each band (rows). Writes what
+    ``commands.render_to_file`` writes for the same job and options: the same pixels
+    (tests/test_stream.py states the tolerance), ICC profile and settings.
     """
-    import OpenImageIO as oiio
-
-    from inkproof.color.icc import display_profile
-    from inkproof.output import FORMATS, _atomic, check_writable
+    from inkproof.output import check_writable
 
     path = check_writable(output)
     if bits not in (8, 16):
         raise ValueError(f"bits must be 8 or 16, got {bits}")
-    source = TiffBandSource(job_path, spot_names=spot_names)
+    args = (path, settings, environment, eye_mm, eye_source, bits, extra, band_px, fused, library, progress)
+    if isinstance(job, (str, Path)):
+        with open_band_source(job, spot_names=spot_names, page=page, dpi=dpi, pdf_engine=pdf_engine, box=box,
+                              timeout=timeout) as source:
+            return _stream(source, *args)
+    return _stream(job, *args)
+
+
+def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_source, bits, extra, band_px,
+            fused, library, progress) -> StreamResult:
+    import OpenImageIO as oiio
+
+    from inkproof.color.icc import display_profile
+    from inkproof.output import FORMATS, _atomic
+
     library = library or InkLibrary.load(settings.ink_files)
     library.resolve(source.names, source=source.path)  # unknown inks fail before any output
     face = face_size_for_inks(source.names, settings, library)
@@ -449,7 +618,7 @@ def stream_proof(job_path: str | Path, output: str | Path, *,
     n_bands = math.ceil(h / rows)
     icc_data = display_profile(settings.display).data
     # Provenance is the page's: prepare on one pixel of the job gives the same record as on the page.
-    probe = source.band_job(np.zeros((1, 1, source._layout["samples"]), np.uint16 if source.maxval > 255 else np.uint8))
+    probe = source.band_job(np.zeros((1, 1, source.n_samples), source.sample_dtype))
     provenance = render.prepare(probe, settings, library=library).provenance
     recorded = dict(provenance)
     recorded.update({"environment": env.source, "cube_face_px": env.face_size, "eye_mm": list(eye),
@@ -479,7 +648,7 @@ def stream_proof(job_path: str | Path, output: str | Path, *,
     return StreamResult(path, (h, w), source.names, recorded, metal[0] / float(max(h * w, 1)), n_bands)
 
 
-def _metal_count(source: TiffBandSource, raw: np.ndarray, library: InkLibrary) -> int:
+def _metal_count(source: BandSource, raw: np.ndarray, library: InkLibrary) -> int:
     inks = library.resolve(source.names)
     mask = np.zeros(raw.shape[:-1], bool)
     for c in source.channels:

@@ -14,7 +14,7 @@ import pytest
 
 from inkproof.errors import DeviceError, InputError
 from inkproof.io import read_job
-from inkproof.io.pdf import parse_pages, read_pdf
+from inkproof.io.pdf import MUPDF_STRIP_ROWS, open_pdf_page, parse_pages, pdf_page_shape, read_pdf
 from inkproof.job import PROCESS_INKS
 
 pymupdf = pytest.importorskip("pymupdf", reason="PDF input needs PyMuPDF (pip install pymupdf)")
@@ -25,6 +25,11 @@ needs_gs = pytest.mark.skipif(shutil.which("gs") is None, reason="Ghostscript (a
 AGREE_TOL = 0.01
 #: Coverage is stored in 8 bits by both engines: a tint t comes back as round(255 t) / 255.
 TINT_TOL = 1.0 / 255 + 1e-6
+
+#: Where MuPDF draws a shading, its 8-bit samples depend on the pixmap's extent (the draw device cuts
+#: the shading's triangles at the pixmap's edges): a page drawn in strips may differ from one drawn
+#: whole by this many codes there (measured: 1, on 3–6 % of the shaded pixels at 150–300 dpi).
+SHADING_STRIP_CODES = 1
 
 VERAPDF = Path(__file__).parent / "data" / "pdf" / "pdfa-spots-rgb-fogra39-intent.pdf"
 
@@ -47,11 +52,13 @@ class PdfBuilder:
         return len(self.objects)
 
     def page(self, content: str, *, colorspaces: dict[str, str] | None = None, media=(0, 0, 300, 200),
-             extra: str = "") -> int:
+             extra: str = "", resources: str = "") -> int:
+        """A page painting ``content``; ``resources``: more entries of its resource dictionary."""
         contents = self.stream(content.encode("latin-1"))
         cs = " ".join(f"/{k} {v}" for k, v in (colorspaces or {}).items())
         resources = (f"<< /ColorSpace << {cs} >> /ExtGState << /OP1 << /Type /ExtGState /OP true /op true "
-                     "/OPM 1 >> >> /Font << /F1 << /Type /Font /Subtype /Type1 /BaseFont /Helvetica >> >> >>")
+                     "/OPM 1 >> >> /Font << /F1 << /Type /Font /Subtype /Type1 /BaseFont /Helvetica >> >> "
+                     f"{resources} >>")
         self.pages.append(self.add(f"<< /Type /Page /Parent PAGES /MediaBox [{' '.join(map(str, media))}] "
                                    f"{extra} /Contents {contents} 0 R /Resources {resources} >>"))
         return self.pages[-1]
@@ -167,6 +174,13 @@ def pdfs(tmp_path_factory) -> dict[str, Path]:
                "/RegistryName (http://www.color.org) >>")
     b.catalog_extra = f"/OutputIntents [{oi} 0 R]"
     made["registered-intent"] = b.write(d / "registered-intent.pdf")
+
+    # An axial Gold shading across the page, under a process tint.
+    b = PdfBuilder()
+    b.page("q 0 0.3 0 0 k 0 0 300 200 re f Q\nq /Sh1 sh Q\n", colorspaces={"Gold": separation("Gold")},
+           resources=f"/Shading << /Sh1 << /ShadingType 2 /ColorSpace {separation('Gold')} /Coords [20 30 280 170] "
+                     "/Function << /FunctionType 2 /Domain [0 1] /C0 [0] /C1 [1] /N 1 >> /Extend [true true] >> >>")
+    made["shading"] = b.write(d / "shading.pdf")
     return made
 
 
@@ -424,3 +438,91 @@ class TestEnginesAgree:
         assert job.coverage("Gold")[ink][job.coverage("Black")[ink] > 0.99].min() > 0.99
         assert job.coverage("Gold")[out][job.coverage("Black")[out] > 0.99].max() < 0.01
         assert any("Ghostscript" in n and "tiffsep" in n for n in job.notes)
+
+
+def _mupdf_whole_page(path: Path, page: int, dpi: float) -> tuple[dict[str, np.ndarray], tuple[int, int]]:
+    """MuPDF's own ``fz_new_pixmap_from_page_with_separations`` (every separation a spot plate), drawn
+    at once: {ink: uint8 plate}, and the pixmap's (x, y) origin in the media box's device grid."""
+    from pymupdf import mupdf
+
+    doc = mupdf.FzDocument(str(path))
+    pg = mupdf.fz_load_page(doc, page - 1)
+    seps = mupdf.fz_page_separations(pg)
+    names = list(PROCESS_INKS)
+    for i in range(mupdf.fz_count_separations(seps)):
+        mupdf.fz_set_separation_behavior(seps, i, mupdf.FZ_SEPARATION_SPOT)
+        raw = mupdf.fz_separation_name(seps, i).encode("utf-8", "surrogateescape")  # the name's bytes
+        try:
+            names.append(raw.decode("utf-8"))
+        except UnicodeDecodeError:
+            names.append(raw.decode("latin-1"))
+    media = mupdf.fz_bound_page_box(pg, mupdf.FZ_MEDIA_BOX)
+    s = dpi / 72
+    ctm = mupdf.fz_concat(mupdf.fz_translate(-media.x0, -media.y0), mupdf.fz_scale(s, s))
+    pix = mupdf.fz_new_pixmap_from_page_with_separations(pg, ctm, mupdf.fz_device_cmyk(), seps, 0)
+    h, w, n = pix.h(), pix.w(), pix.n()
+    raw = np.frombuffer(mupdf.fz_pixmap_samples_memoryview(pix), np.uint8).reshape(h, pix.stride())
+    samples = raw[:, : w * n].reshape(h, w, n)
+    return {name: samples[..., i].copy() for i, name in enumerate(names)}, (pix.x(), pix.y())
+
+
+class TestStrips:
+    """MuPDF draws pages in strips of MUPDF_STRIP_ROWS rows (one grid for the whole-page and the band
+    reader): for paths, text, images, overprint and knockouts the strips are MuPDF's whole-page raster."""
+
+    @pytest.mark.parametrize("name, page", [("gold", 1), ("devicen", 1), ("names", 1), ("multi", 2), ("rotated", 1)])
+    def test_strips_are_mupdfs_whole_page_raster(self, pdfs, name, page):
+        job = read_pdf(pdfs[name], dpi=150, pages=[page], box="media")[0]
+        assert job.shape[0] > 3 * MUPDF_STRIP_ROWS
+        ref, (x, y) = _mupdf_whole_page(pdfs[name], page, 150)
+        for sep in job.separations:  # the media box shown: the window starts at device (0, 0)
+            plate = np.round(sep.coverage * 255).astype(np.uint8)
+            want = ref[sep.name]
+            h, w = min(plate.shape[0] - y, want.shape[0]), min(plate.shape[1] - x, want.shape[1])
+            assert h * w >= 0.9 * plate.size  # MuPDF's pixmap covers the CropBox, rounded outwards
+            assert np.array_equal(plate[y: y + h, x: x + w], want[:h, :w]), sep.name
+
+    def test_shadings_differ_by_at_most_one_code(self, pdfs):
+        job = read_pdf(pdfs["shading"], dpi=150, box="media")[0]
+        ref, (x, y) = _mupdf_whole_page(pdfs["shading"], 1, 150)
+        assert (x, y) == (0, 0) and job.names == PROCESS_INKS + ("Gold",)
+        h, w = job.shape
+        for sep in job.separations:
+            diff = np.abs(np.round(sep.coverage * 255).astype(int) - ref[sep.name][:h, :w].astype(int))
+            assert diff.max() <= SHADING_STRIP_CODES, sep.name
+
+
+class TestBandReader:
+    @pytest.mark.parametrize("engine", ["mupdf", pytest.param("gs", marks=needs_gs)])
+    def test_bands_are_the_whole_page_plates(self, pdfs, engine):
+        job = read_pdf(pdfs["gold"], dpi=144, engine=engine)[0]
+        with open_pdf_page(pdfs["gold"], dpi=144, engine=engine) as bands:
+            assert (bands.names, bands.shape, bands.notes) == (job.names, job.shape, job.notes)
+            rows = bands.band_rows(50_000)
+            got = np.concatenate([raw for _, raw in bands.bands(rows)])
+        assert rows % bands.strip_rows == 0 and got.dtype == np.uint8
+        for i, sep in enumerate(job.separations):
+            assert np.array_equal(got[..., i].astype(np.float32) * np.float32(1 / 255), sep.coverage), sep.name
+
+    def test_band_rows_are_whole_strips(self, pdfs):
+        with open_pdf_page(pdfs["gold"], dpi=144) as bands:
+            assert bands.band_rows(bands.shape[1] * 100) == 96 and bands.band_rows(1) == MUPDF_STRIP_ROWS
+            with pytest.raises(ValueError, match="multiple of 32"):
+                next(bands.bands(50))
+
+    def test_pages_past_the_whole_page_limit_are_read_in_bands(self, pdfs):
+        path = pdfs["registered-intent"]  # 100 × 100 pt, black only: nothing to scan for spots
+        with pytest.raises(InputError, match=r"page 1 at 13000 dpi is 18056 × 18056 px .* ask for a lower --dpi"):
+            read_pdf(path, dpi=13000)
+        with open_pdf_page(path, dpi=13000) as bands:
+            assert bands.shape == (18056, 18056) == pdf_page_shape(path, dpi=13000)
+        with pytest.raises(InputError, match=r"registered-intent\.pdf: page 1 at 60000 dpi is .* lower --dpi"):
+            open_pdf_page(path, dpi=60000)
+
+    def test_page_shape_without_drawing(self, pdfs):
+        for page, box in ((1, "trim"), (2, "media"), (3, "trim")):
+            name = "gold" if page == 1 else "multi"
+            shape = pdf_page_shape(pdfs[name], dpi=100, page=page, box=box)
+            assert shape == read_pdf(pdfs[name], dpi=100, pages=[page], box=box)[0].shape
+        with pytest.raises(InputError, match=r"page 4 is out of range"):
+            pdf_page_shape(pdfs["multi"], page=4)

@@ -1,5 +1,7 @@
 """``inkproof.stream``: the band-wise proof equals the whole-page proof, reading strips, writing scanlines."""
 
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ from inkproof.color.clamp import clamp_highlights
 from inkproof.errors import InkError, InputError
 from inkproof.gloss.environment import load_environment
 from inkproof.io import read_job
+from inkproof.job import PROCESS_INKS
 from inkproof.output import quantize, write_image
 
 #: Pixels on which the fused kernel may differ from the float path, and by how much: its CIELAB →
@@ -21,15 +24,17 @@ from inkproof.output import quantize, write_image
 FUSED_MAX_FRACTION = 1e-4
 FUSED_MAX_CODES = 1
 EYE = (40.0, -25.0, 380.0)
+PROCESS_AND_GOLD = PROCESS_INKS + ("Gold",)
 
 
 def _env(n):
     return load_environment("studio", face_size=n)
 
 
-def whole_page(job_path, out, *, bits=8, eye=EYE, settings=render.RenderSettings()):
-    """What ``commands.render_to_file`` writes for a job (the reference path)."""
-    job = read_job(job_path)
+def whole_page(job_path, out, *, bits=8, eye=EYE, settings=render.RenderSettings(), read=None):
+    """What ``commands.render_to_file`` writes for a job (the reference path); ``read``: ``read_job``
+    options (a PDF's dpi, page, engine)."""
+    job = read_job(job_path, **(read or {}))
     static = render.prepare(job, settings)
     env = _env(render.face_size_for(static.gloss))
     encoded = render.finish(static, render.render_view(static, env, eye))
@@ -183,3 +188,210 @@ class TestFusedCodes:
 
 def test_should_stream_threshold():
     assert stream.should_stream((11811, 8350)) and not stream.should_stream((3508, 2480))
+
+
+# --------------------------------------------------------------------------------------------
+# PDF pages: read band by band (inkproof.io.pdf.open_pdf_page), proofed by the same stream_proof
+
+needs_gs = pytest.mark.skipif(shutil.which("gs") is None, reason="Ghostscript (apt-get install ghostscript)")
+ENGINES = ["mupdf", pytest.param("gs", marks=needs_gs)]
+#: 150 dpi: the gold page is 575 × 367 px in its TrimBox; bands of 40 000 px are 64–69 rows, 6 bands.
+PDF_DPI = 150.0
+PDF_BAND_PX = 40_000
+PDF_EYE = (-60.0, 30.0, 450.0)
+
+
+@pytest.fixture(scope="module")
+def gold_pdf(tmp_path_factory):
+    """Page 1: a gold logo, black text overprinting it ("INK") and knocking it out ("OUT"), an axial gold
+    shading, a CMYK inline image, a cyan tint, a spot ink printed only in the slug (outside the TrimBox
+    and not in the ink library); the output intent embeds FOGRA29. Page 2: Silver over a yellow tint."""
+    pdf = pytest.importorskip("test_io_pdf", reason="PDF input needs PyMuPDF")
+    from inkproof.color.icc import press_profile
+
+    b = pdf.PdfBuilder()
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 256, (12, 16, 4), dtype=np.uint8).tobytes().hex()
+    shading = (f"/Shading << /Sh1 << /ShadingType 2 /ColorSpace {pdf.separation('Gold')} /Coords [150 20 280 60] "
+               "/Function << /FunctionType 2 /Domain [0 1] /C0 [0] /C1 [1] /N 1 >> /Extend [true true] >> >>")
+    b.page("q /Gold cs 1 scn 40 40 140 120 re f Q\n"
+           "q /OP1 gs 0 0 0 1 k BT /F1 40 Tf 50 110 Td (INK) Tj ET Q\n"
+           "q 0 0 0 1 k BT /F1 30 Tf 50 60 Td (OUT) Tj ET Q\n"
+           "q 150 20 130 40 re W n /Sh1 sh Q\n"
+           f"q 60 0 0 45 200 80 cm BI /W 16 /H 12 /CS /CMYK /BPC 8 /F /AHx ID {image}> EI Q\n"
+           "q 0.5 0 0 0 k 200 150 60 30 re f Q\n"
+           "q /Slug cs 1 scn 1 1 4 4 re f Q\n",
+           colorspaces={"Gold": pdf.separation("Gold"), "Slug": pdf.separation("Slug#20Only")},
+           extra="/BleedBox [6 6 294 194] /TrimBox [12 12 288 188]", resources=shading)
+    b.page("q 0 0 0.4 0 k 0 0 200 100 re f Q\nq /S cs 0.7 scn 20 20 120 60 re f Q\n",
+           colorspaces={"S": pdf.separation("Silver", "0 0 0 0.3")}, media=(0, 0, 200, 100))
+    profile = b.stream(press_profile("FOGRA29").data, "/N 4")
+    intent = b.add(f"<< /Type /OutputIntent /S /GTS_PDFX /OutputConditionIdentifier (FOGRA29) "
+                   f"/DestOutputProfile {profile} 0 R >>")
+    b.catalog_extra = f"/OutputIntents [{intent} 0 R]"
+    return b.write(tmp_path_factory.mktemp("pdf") / "gold-logo.pdf")
+
+
+class TestPdfBandSource:
+    @pytest.mark.parametrize("engine", ENGINES)
+    @pytest.mark.parametrize("page, box", [(1, "trim"), (1, "media"), (2, "trim")])
+    def test_plates_names_and_notes_match_read_pdf(self, gold_pdf, engine, page, box):
+        from inkproof.io.pdf import read_pdf
+
+        job = read_pdf(gold_pdf, dpi=PDF_DPI, pages=[page], engine=engine, box=box)[0]
+        with stream.PdfBandSource(gold_pdf, dpi=PDF_DPI, page=page, engine=engine, box=box) as src:
+            assert (src.names, src.shape, src.dpi, src.notes) == (job.names, job.shape, job.dpi, job.notes)
+            assert (src.icc_profile, src.icc_description) == (job.icc_profile, job.icc_description)
+            rows = src.band_rows(PDF_BAND_PX)
+            bands = [(r0, src.band_job(raw)) for r0, raw in src.bands(rows)]
+        assert len(bands) >= 3 and [r0 for r0, _ in bands] == list(range(0, job.shape[0], rows))
+        for i, sep in enumerate(job.separations):   # bit for bit, band seams included
+            assert np.array_equal(np.concatenate([b.separations[i].coverage for _, b in bands]), sep.coverage)
+
+    def test_spot_printed_only_outside_the_box_is_no_plate_but_a_note(self, gold_pdf):
+        with stream.PdfBandSource(gold_pdf, dpi=PDF_DPI) as trimmed:
+            assert trimmed.names[4:] == ("Gold",)
+            assert any("'Slug Only' is declared on page 1 but prints nothing in the TrimBox" in n
+                       for n in trimmed.notes)
+            assert any("output intent GTS_PDFX 'FOGRA29'" in n for n in trimmed.notes)
+        with stream.PdfBandSource(gold_pdf, dpi=PDF_DPI, box="media") as whole_sheet:
+            assert whole_sheet.names[4:] == ("Gold", "Slug Only")
+
+    @needs_gs
+    def test_ghostscript_plates_are_deleted_on_close(self, gold_pdf):
+        src = stream.PdfBandSource(gold_pdf, dpi=PDF_DPI, engine="gs")
+        folder = src.scratch
+        assert folder.is_dir() and any(folder.glob("p1(Gold).tif"))
+        src.close()
+        assert not folder.exists()
+
+    def test_open_band_source_tells_pdf_from_tiff(self, gold_pdf, examples_dir):
+        with stream.open_band_source(gold_pdf, dpi=36) as a, stream.open_band_source(examples_dir / "card.tif") as b:
+            assert isinstance(a, stream.PdfBandSource) and isinstance(b, stream.TiffBandSource)
+
+
+@pytest.fixture(scope="module", params=ENGINES)
+def pdf_whole(request, gold_pdf, tmp_path_factory):
+    """(engine, the whole-page proof of page 1 at PDF_DPI, the settings it records)."""
+    ref = tmp_path_factory.mktemp(f"whole-{request.param}") / "whole.png"
+    recorded = whole_page(gold_pdf, ref, eye=PDF_EYE, read={"dpi": PDF_DPI, "pdf_engine": request.param})
+    return request.param, ref, recorded
+
+
+class TestStreamProofPdf:
+    def test_equals_whole_page_byte_for_byte(self, tmp_path, gold_pdf, pdf_whole):
+        engine, ref, recorded = pdf_whole
+        out = tmp_path / "stream.png"
+        r = stream.stream_proof(gold_pdf, out, environment=_env, eye_mm=PDF_EYE, dpi=PDF_DPI, pdf_engine=engine,
+                                band_px=PDF_BAND_PX, fused=False)
+        assert r.bands > 3 and r.settings == recorded and r.names == PROCESS_AND_GOLD
+        assert out.read_bytes() == ref.read_bytes()
+
+    def test_fused_kernel_within_a_code_of_whole_page(self, tmp_path, gold_pdf, pdf_whole):
+        engine, ref, _ = pdf_whole
+        fused = tmp_path / "fused.png"
+        stream.stream_proof(gold_pdf, fused, environment=_env, eye_mm=PDF_EYE, dpi=PDF_DPI, pdf_engine=engine,
+                            band_px=PDF_BAND_PX)
+        diff = np.abs(pixels(fused).astype(int) - pixels(ref).astype(int)).max(-1)
+        assert diff.max() <= FUSED_MAX_CODES and (diff > 0).mean() <= FUSED_MAX_FRACTION
+
+    def test_press_intent_uses_the_output_intent_profile(self, tmp_path, gold_pdf):
+        settings = render.RenderSettings(press="intent")
+        read = {"dpi": 72.0, "page": 2}
+        recorded = whole_page(gold_pdf, tmp_path / "whole.png", eye=PDF_EYE, settings=settings, read=read)
+        r = stream.stream_proof(gold_pdf, tmp_path / "s.png", settings=settings, environment=_env, eye_mm=PDF_EYE,
+                                dpi=72.0, page=2, band_px=5000, fused=False)
+        assert r.settings == recorded and "FOGRA29" in recorded["press_profile"]["description"]
+        assert r.names == PROCESS_INKS + ("Silver",)
+        assert np.array_equal(pixels(tmp_path / "s.png"), pixels(tmp_path / "whole.png"))
+
+    def test_unknown_spot_in_the_box_fails_before_writing_anything(self, tmp_path, gold_pdf):
+        out = tmp_path / "out"
+        out.mkdir()
+        with pytest.raises(InkError, match="Slug Only"):
+            stream.stream_proof(gold_pdf, out / "p.png", environment=_env, dpi=36.0, box="media")
+        assert list(out.iterdir()) == []
+
+
+class TestCommandLine:
+    @pytest.mark.parametrize("engine", ENGINES)
+    def test_stream_always_gives_the_stream_never_png(self, tmp_path, gold_pdf, engine):
+        """Through ``inkproof proof``: the same pixels and settings (plus ``streamed``); the fused CMYK
+        kernel the CLI uses may move a code on a few pixels (FUSED_MAX_*)."""
+        import io
+
+        from PIL import Image
+
+        from inkproof.cli import main
+        from inkproof.output import read_settings
+
+        common = [str(gold_pdf), "--env", "studio", "--eye", "-60,30,450", "--dpi", "100", "--pdf-engine", engine]
+        whole, banded = tmp_path / "whole.png", tmp_path / "banded.png"
+        for mode, target in (("never", whole), ("always", banded)):
+            out, err = io.StringIO(), io.StringIO()
+            assert main(["proof", *common, "--stream", mode, "-o", str(target)], stdout=out, stderr=err) == 0, err
+            assert ("bands" in out.getvalue()) == (mode == "always")
+        a, b = np.asarray(Image.open(whole)).astype(int), np.asarray(Image.open(banded)).astype(int)
+        diff = np.abs(a - b).max(-1)
+        assert diff.max() <= FUSED_MAX_CODES and (diff > 0).mean() <= FUSED_MAX_FRACTION
+        settings = read_settings(banded)
+        assert settings.pop("streamed") is True and settings == read_settings(whole)
+
+    def test_auto_decides_from_the_page_size_before_drawing(self, tmp_path, gold_pdf):
+        """``--stream auto`` streams a PDF page from ``STREAM_MIN_PX`` on, the threshold TIFFs use, measured
+        on the shown box (``pdf_page_shape``, nothing drawn): page 2 (200 × 100 pt) at 2300 dpi is
+        6389 × 3194 px = 20.4 Mpx, below; at 3700 dpi 38.2 Mpx, above. A small page is proofed whole."""
+        import io
+
+        from inkproof.cli import main
+        from inkproof.io.pdf import pdf_page_shape, read_pdf
+        from inkproof.output import read_settings
+
+        assert pdf_page_shape(gold_pdf, dpi=100) == read_pdf(gold_pdf, dpi=100)[0].shape
+        shape = pdf_page_shape(gold_pdf, dpi=2300, page=2)
+        assert shape == (3194, 6389) and not stream.should_stream(shape)
+        assert stream.should_stream(pdf_page_shape(gold_pdf, dpi=3700, page=2))
+        out, target = io.StringIO(), tmp_path / "auto.png"
+        assert main(["proof", str(gold_pdf), "--dpi", "36", "--page", "2", "-o", str(target)], stdout=out) == 0
+        assert "bands" not in out.getvalue() and "streamed" not in read_settings(target)
+
+
+#: Peak resident memory allowed for a B1 sheet at 300 dpi (the issue's budget: 1 GB).
+B1_RSS_LIMIT_MB = 1000
+
+
+@pytest.mark.skipif(os.environ.get("INKPROOF_SLOW") != "1", reason="B1 at 300 dpi: set INKPROOF_SLOW=1")
+@pytest.mark.parametrize("engine", ENGINES)
+def test_b1_pdf_at_300_dpi_proofs_within_1_gb(tmp_path, engine):
+    """A B1 sheet (707 × 1000 mm, CMYK panels, a gold panel under overprinted and knocked-out black
+    text) proofed at 300 dpi by ``inkproof proof`` in a child process: 8350 × 11812 px, its VmHWM (and
+    Ghostscript's, a grandchild) ≤ 1 GB."""
+    import json
+    import subprocess
+    import sys
+
+    pdf = pytest.importorskip("test_io_pdf", reason="PDF input needs PyMuPDF")
+    b = pdf.PdfBuilder()
+    parts = [f"q {(i % 4) / 4:.2f} {((i // 4) % 3) / 3:.2f} {(i % 3) / 3:.2f} {0.1 * (i % 2):.1f} k "
+             f"{40 + (i % 4) * 480} {40 + (i // 4) * 300} 460 280 re f Q" for i in range(12)]
+    parts += ["q /Gold cs 1 scn 200 1100 1600 900 re f Q", "q /Gold cs 0.5 scn 200 2100 1600 300 re f Q",
+              "q /OP1 gs 0 0 0 1 k BT /F1 300 Tf 260 1500 Td (GOLD INK) Tj ET Q",
+              "q 0 0 0 1 k BT /F1 200 Tf 260 1200 Td (KNOCKOUT) Tj ET Q",
+              "q 0.2 0.9 0.1 0 k BT /F1 120 Tf 100 2600 Td (inkproof B1 test sheet) Tj ET Q"]
+    b.page("\n".join(parts), colorspaces={"Gold": pdf.separation("Gold")}, media=(0, 0, 2004, 2835))
+    job = b.write(tmp_path / "b1.pdf")
+    out = tmp_path / "b1.png"
+    child = ("import io, json, resource, sys, time\nfrom inkproof.cli import main\nt = time.perf_counter()\n"
+             "o, e = io.StringIO(), io.StringIO()\ncode = main(sys.argv[1:], stdout=o, stderr=e)\n"
+             "hwm = [int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+             "print(json.dumps({'code': int(code), 'out': o.getvalue(), 'err': e.getvalue(), "
+             "'s': time.perf_counter() - t, 'hwm_mb': hwm / 1024, "
+             "'children_mb': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}))\n")
+    run = subprocess.run([sys.executable, "-c", child, "proof", str(job), "--dpi", "300", "--env", "studio",
+                          "--pdf-engine", engine, "-o", str(out)], capture_output=True, text=True, timeout=1800)
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    print(f"\nB1 300 dpi, {engine}: {report['out'].strip()} — {report['s']:.1f} s, VmHWM {report['hwm_mb']:.0f} MB"
+          + (f", Ghostscript {report['children_mb']:.0f} MB" if engine == "gs" else ""))
+    assert report["code"] == 0, report["err"]
+    assert "8350×11812 px" in report["out"]
+    assert report["hwm_mb"] <= B1_RSS_LIMIT_MB and report["children_mb"] <= B1_RSS_LIMIT_MB

@@ -8,14 +8,16 @@ where the text is (ISO 32000-1 §8.6.7 Overprint Control). Two engines:
 
 * ``"mupdf"`` (default) — MuPDF through PyMuPDF's low-level bindings (``pymupdf.mupdf``):
   ``fz_page_separations`` lists the page's inks; each is set to ``FZ_SEPARATION_SPOT`` (its own
-  plane, not converted to CMYK); the page is drawn by the draw device into a DeviceCMYK pixmap
-  carrying those separations. Given a separations object, MuPDF's draw device simulates
-  overprint (MuPDF's ``mutool draw -O 2`` "full spot rendering" does the same). Pixmap samples are
-  subtractive: 0 = no ink, 255 = solid.
+  plane, not converted to CMYK); the page's display list is drawn by the draw device into
+  DeviceCMYK pixmaps carrying those separations, one strip of ``MUPDF_STRIP_ROWS`` rows at a time
+  (what ``fz_new_pixmap_from_page_with_separations`` does for a whole page, per strip). Given a
+  separations object, MuPDF's draw device simulates overprint (MuPDF's ``mutool draw -O 2`` "full
+  spot rendering" does the same). Pixmap samples are subtractive: 0 = no ink, 255 = solid.
 * ``"gs"`` — Ghostscript's ``tiffsep`` device in a child process: always ``-dSAFER``, a timeout
   (``GS_TIMEOUT_S``), ``-dOverprint=/enable`` (tiffsep is a separation device: overprint is
   carried out in its planes, not simulated in a composite), output in a temporary folder, plates
-  read with ``inkproof.io.tiff.read_plates``. tiffsep names a plate ``p1(<ink>).tif`` and writes
+  (8-bit grey, 255 = no ink, as ``inkproof.io.tiff.read_plates`` reads them) decoded strip by
+  strip and turned subtractive like MuPDF's, so both engines share one coverage formula. tiffsep names a plate ``p1(<ink>).tif`` and writes
   every byte of the ink name that cannot go in a file name — top-bit-set bytes, ``/``, ``%`` … —
   as ``%XX`` (``copy_separation_name`` in Ghostscript's ``devices/gdevtsep.c``), so ``Grün`` is
   ``p1(Gr%C3%BCn).tif``; a spot named like a process ink in another case gets its spot number
@@ -39,6 +41,11 @@ intent, encryption) is read with MuPDF for both engines, so the gs engine also n
 The output intent (ISO 32000-1 §14.11.5; PDF/X ``GTS_PDFX`` preferred over PDF/A ``GTS_PDFA1``)
 becomes ``Job.icc_profile`` (its DestOutputProfile) and ``Job.icc_description``, with a note
 giving its OutputConditionIdentifier.
+
+Two readers over the same strips: ``read_pdf`` (whole pages as ``Job``s) and ``open_pdf_page``
+(one page in bands of rows, for proofs too large to hold: ``inkproof.stream``). A band's samples are
+byte-identical to the same rows of ``read_pdf``'s plates, and the band reader reports the same
+plates, names and notes.
 """
 
 from __future__ import annotations
@@ -49,7 +56,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -63,12 +70,17 @@ from inkproof.job import PROCESS_INKS, Job, Separation
 __all__ = [
     "DEFAULT_DPI",
     "GS_TIMEOUT_S",
+    "MAX_STREAM_PIXELS",
+    "MUPDF_STRIP_ROWS",
     "Box",
     "Engine",
+    "PdfPageBands",
     "gs_version",
     "mupdf_version",
+    "open_pdf_page",
     "parse_pages",
     "pdf_page_count",
+    "pdf_page_shape",
     "read_pdf",
 ]
 
@@ -83,8 +95,20 @@ GS_TIMEOUT_S = 300.0
 #: Largest raster accepted (pixels per plate): A0 at 400 dpi is about 2.7e8. Beyond this a plate
 #: alone needs over a gigabyte as float32; ask for a lower dpi instead.
 MAX_PIXELS = 2**28
+#: Largest page the band reader accepts (pixels): 2^31, a B1 sheet at 1400 dpi. No plane is held
+#: whole, but a proof this size takes hours; PNG's limit is 2^31 − 1 rows and columns.
+MAX_STREAM_PIXELS = 2**31
+#: MuPDF draws every page in strips of this many rows, whole-page (``read_pdf``) and banded
+#: (``open_pdf_page``) alike. The draw device cuts a shading's triangles at the pixmap's edges, so
+#: where a shading is drawn the 8-bit samples of two strip grids can differ by one code (measured:
+#: a page-filling axial shading, ≤ 1 code on 3–6 % of its pixels; paths, text, images and overprint
+#: are identical on any grid, tests/test_io_pdf.py). One grid for both readers keeps them
+#: byte-identical. 32 rows of a B1 sheet at 300 dpi with CMYK + 2 spots is 1.6 MB of pixmap.
+MUPDF_STRIP_ROWS = 32
 #: The end-of-file marker must lie in the last 1024 bytes (ISO 32000-1 §7.5.5, and the
 #: tolerance readers apply); a file without one has been cut short.
+#: Pixels per band when the readers scan or assemble a page (≈ 1 Mpx, as ``inkproof.stream``'s).
+_SCAN_PX = 1 << 20
 _EOF_WINDOW = 1024
 _HEADER_WINDOW = 1024  # "%PDF-" may follow up to 1 KiB of junk (ISO 32000-1 Annex H.3 note)
 _PT_PER_INCH = 72.0
@@ -445,13 +469,33 @@ def _pixel_window(page: _PageInfo, scale: float) -> tuple[int, int, int, int]:
     return x0, y0, max(x1, x0 + 1), max(y1, y0 + 1)
 
 
-def _check_size(window, n_planes: int, page: int, dpi: float, path: Path) -> None:
+def _check_size(window, n_planes: int, page: int, dpi: float, path: Path, *, streamed: bool = False) -> None:
     x0, y0, x1, y1 = window
     pixels = (x1 - x0) * (y1 - y0)
-    if pixels > MAX_PIXELS:
+    if streamed and pixels > MAX_STREAM_PIXELS:
+        raise InputError(f"page {page} at {dpi:g} dpi is {x1 - x0} × {y1 - y0} px "
+                         f"({pixels / 1e9:.1f} Gpx, more than a proof is made of); ask for a lower --dpi", path)
+    if not streamed and pixels > MAX_PIXELS:
         raise InputError(f"page {page} at {dpi:g} dpi is {x1 - x0} × {y1 - y0} px "
                          f"({n_planes} plates, {pixels * n_planes * 4 / 2**30:.1f} GiB as float32); "
-                         "ask for a lower --dpi", path)
+                         "ask for a lower --dpi, or proof it in bands (--stream auto)", path)
+
+
+def _page_notes(page: _PageInfo, doc: _DocInfo, box: Box, engine_note: str, notes: list[str],
+                painted: Sequence[str], unpainted: Sequence[str]) -> tuple[str, ...]:
+    """A page's notes, the same for the whole-page and the band reader."""
+    page_notes = [f"page {page.number} of {doc.n_pages}", engine_note]
+    w_mm = page.shown.width * 25.4 / _PT_PER_INCH
+    h_mm = page.shown.height * 25.4 / _PT_PER_INCH
+    page_notes.append(f"shows the {_BOX_NAMES[box]}: {w_mm:.1f} × {h_mm:.1f} mm")
+    if page.box_note:
+        page_notes.append(page.box_note)
+    if painted:
+        page_notes.append("spot inks (the ink library must define each): " + ", ".join(painted))
+    for name in unpainted:
+        page_notes.append(f"spot ink {name!r} is declared on page {page.number} but prints nothing in "
+                          f"the {_BOX_NAMES[box]}: no plate")
+    return tuple(page_notes + list(doc.notes) + notes)
 
 
 def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo, dpi: float,
@@ -465,19 +509,8 @@ def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo
     for name, coverage in spots:
         (painted if coverage.any() else unpainted).append((name, coverage))
     separations += [Separation(n, c) for n, c in painted]
-    page_notes = [f"page {page.number} of {doc.n_pages}", engine_note]
-    w_mm = page.shown.width * 25.4 / _PT_PER_INCH
-    h_mm = page.shown.height * 25.4 / _PT_PER_INCH
-    page_notes.append(f"shows the {_BOX_NAMES[box]}: {w_mm:.1f} × {h_mm:.1f} mm")
-    if page.box_note:
-        page_notes.append(page.box_note)
-    if painted:
-        page_notes.append("spot inks (the ink library must define each): " + ", ".join(n for n, _ in painted))
-    for name, _ in unpainted:
-        page_notes.append(f"spot ink {name!r} is declared on page {page.number} but prints nothing in "
-                          f"the {_BOX_NAMES[box]}: no plate")
-    return Job(tuple(separations), (dpi, dpi), path, doc.icc_profile, doc.icc_description,
-               tuple(page_notes + list(doc.notes) + notes))
+    page_notes = _page_notes(page, doc, box, engine_note, notes, [n for n, _ in painted], [n for n, _ in unpainted])
+    return Job(tuple(separations), (dpi, dpi), path, doc.icc_profile, doc.icc_description, page_notes)
 
 
 def _coverage_u8(samples: np.ndarray) -> np.ndarray:
@@ -485,60 +518,140 @@ def _coverage_u8(samples: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(samples, dtype=np.float32) * np.float32(1.0 / 255.0)
 
 
+def _whole_planes(raster) -> list[tuple[str, np.ndarray]]:
+    """Every plane of a raster (``_MupdfRaster`` or ``_GsRaster``) as float32 coverage, read in bands
+    of whole strips (the band reader's rows, so both readers see the same samples)."""
+    h, w = raster.shape
+    planes = [np.empty((h, w), np.float32) for _ in raster.inks]
+    step = _rows_per_band(raster.strip_rows, w, _SCAN_PX)
+    for r0 in range(0, h, step):
+        r1 = min(h, r0 + step)
+        raw = raster.rows(r0, r1)
+        for i, plane in enumerate(planes):
+            plane[r0:r1] = _coverage_u8(raw[..., i])
+    return list(zip(raster.inks, planes))
+
+
+def _rows_per_band(strip_rows: int, width: int, max_px: int) -> int:
+    """Rows per band: a multiple of ``strip_rows``, at most ``max_px`` pixels (at least one strip)."""
+    return max(strip_rows, (max(1, max_px // max(width, 1)) // strip_rows) * strip_rows)
+
+
 # --------------------------------------------------------------------------------------------
 # Engine: MuPDF
 
 
+class _MupdfRaster:
+    """One page drawn by MuPDF in strips of ``MUPDF_STRIP_ROWS`` rows, from its display list.
+
+    Per strip, what ``fz_new_pixmap_from_page_with_separations`` does for a whole page (MuPDF
+    ``source/fitz/util.c``): a DeviceCMYK pixmap carrying the page's separations, each set to
+    ``FZ_SEPARATION_SPOT`` (so the draw device simulates overprint and keeps every spot on its own
+    plane), cleared to blank paper, a draw device with the page's matrix (media top-left → device
+    (0, 0), the grid Ghostscript uses), the page — contents, annotations, widgets, recorded once by
+    ``fz_new_display_list_from_page`` — run into it. The pixmap's bounding box is the strip's rows
+    of the shown window, in the page's own device coordinates, so every object is rasterised where
+    it lies on the page; the display list skips objects outside the strip (a scissor one pixel wider
+    than it). Samples are subtractive: 0 = no ink.
+    """
+
+    def __init__(self, mupdf, fzdoc, info: _PageInfo, dpi: float, path: Path, notes: list[str], *,
+                 streamed: bool = False):
+        self._mupdf = mupdf
+        self.number = info.number
+        self.strip_rows = MUPDF_STRIP_ROWS
+        scale = dpi / _PT_PER_INCH
+        try:
+            page = mupdf.fz_load_page(fzdoc, info.number - 1)
+            seps = mupdf.fz_page_separations(page)
+            names = []
+            if seps.m_internal:
+                for i in range(mupdf.fz_count_separations(seps)):
+                    mupdf.fz_set_separation_behavior(seps, i, mupdf.FZ_SEPARATION_SPOT)
+                    names.append(_ink_name(mupdf.fz_separation_name(seps, i), notes))
+            else:
+                seps = mupdf.fz_new_separations(0)  # an empty set still turns overprint simulation on
+        except Exception as e:
+            raise InputError(f"page {info.number} cannot be rendered ({_mupdf_message(e)})", path) from None
+        self.window = _pixel_window(info, scale)
+        _check_size(self.window, 4 + len(names), info.number, dpi, path, streamed=streamed)
+        x0, y0, x1, y1 = self.window
+        self.shape = (y1 - y0, x1 - x0)
+        self.inks = PROCESS_INKS + tuple(names)
+        self._path = path
+        self._ctm = mupdf.fz_concat(mupdf.fz_translate(-info.media.x0, -info.media.y0),
+                                    mupdf.fz_scale(scale, scale))
+        self._page_from_device = mupdf.fz_invert_matrix(self._ctm)
+        self._seps = seps
+        try:
+            self._list = mupdf.fz_new_display_list_from_page(page)
+        except Exception as e:
+            raise InputError(f"page {info.number} cannot be rendered ({_mupdf_message(e)})", path) from None
+        self._page = page
+
+    def rows(self, r0: int, r1: int, channels: Sequence[int] | None = None) -> np.ndarray:
+        """Window rows ``r0``…``r1`` (``r0`` on a strip boundary) as subtractive uint8 samples,
+        (r1 − r0) × W × len(inks) (or the ``channels`` given: all are drawn regardless)."""
+        if r0 % self.strip_rows or not 0 <= r0 < r1 <= self.shape[0]:
+            raise ValueError(f"rows {r0}–{r1} do not start on a {self.strip_rows}-row strip of {self.shape[0]}")
+        h, w = self.shape
+        out = np.empty((r1 - r0, w, len(self.inks)), np.uint8)
+        for s0 in range(r0, r1, self.strip_rows):
+            s1 = min(s0 + self.strip_rows, h)
+            strip = self._strip(s0, s1)
+            take = min(s1, r1) - s0
+            out[s0 - r0: s0 - r0 + take] = strip[:take]
+        return out if channels is None else out[..., list(channels)]
+
+    def _strip(self, s0: int, s1: int) -> np.ndarray:
+        mupdf = self._mupdf
+        x0, y0, x1, _ = self.window
+        bbox = mupdf.FzIrect(x0, y0 + s0, x1, y0 + s1)
+        margin = mupdf.FzRect(x0 - 1, y0 + s0 - 1, x1 + 1, y0 + s1 + 1)
+        try:
+            pix = mupdf.fz_new_pixmap_with_bbox(mupdf.fz_device_cmyk(), bbox, self._seps, 0)
+            mupdf.fz_clear_pixmap_with_value(pix, 0xFF)  # blank paper, as util.c clears it
+            dev = mupdf.fz_new_draw_device(self._ctm, pix)
+            try:
+                scissor = mupdf.fz_transform_rect(margin, self._page_from_device)
+                mupdf.fz_run_display_list(self._list, dev, mupdf.FzMatrix(), scissor, mupdf.FzCookie())
+                mupdf.fz_close_device(dev)
+            finally:
+                dev = None
+            h, w, n = pix.h(), pix.w(), pix.n()
+            raw = np.frombuffer(mupdf.fz_pixmap_samples_memoryview(pix), np.uint8)
+            samples = raw.reshape(h, pix.stride())[:, : w * n].reshape(h, w, n).copy()
+            del raw, pix
+        except Exception as e:
+            raise InputError(f"page {self.number} cannot be rendered ({_mupdf_message(e)})", self._path) from None
+        if n != len(self.inks):
+            raise InputError(f"page {self.number}: MuPDF drew {n} planes for {len(self.inks)} inks", self._path)
+        return samples
+
+    def quiet(self):
+        return _quiet_mupdf()
+
+    def close(self) -> None:
+        self._list = self._page = self._seps = None
+
+
+def _mupdf_engine_note(dpi: float) -> str:
+    return f"rasterised by {mupdf_version()} at {dpi:g} dpi: CMYK + spot separations, overprint simulated"
+
+
 def _render_mupdf(path: Path, doc: _DocInfo, dpi: float, box: Box) -> list[Job]:
     mupdf = _mupdf()
-    scale = dpi / _PT_PER_INCH
     jobs = []
     with _quiet_mupdf() as warnings:
         fzdoc, _ = _open(mupdf, path)
         for info in doc.pages:
             notes: list[str] = []
+            raster = _MupdfRaster(mupdf, fzdoc, info, dpi, path, notes)
             try:
-                page = mupdf.fz_load_page(fzdoc, info.number - 1)
-                seps = mupdf.fz_page_separations(page)
-                names = []
-                if seps.m_internal:
-                    for i in range(mupdf.fz_count_separations(seps)):
-                        mupdf.fz_set_separation_behavior(seps, i, mupdf.FZ_SEPARATION_SPOT)
-                        names.append(_ink_name(mupdf.fz_separation_name(seps, i), notes))
-                else:
-                    seps = mupdf.fz_new_separations(0)  # an empty set still turns overprint simulation on
-                window = _pixel_window(info, scale)
-                _check_size(window, 4 + len(names), info.number, dpi, path)
-                x0, y0, x1, y1 = window
-                # media top-left → device (0, 0): the same pixel grid as Ghostscript's
-                ctm = mupdf.fz_concat(mupdf.fz_translate(-info.media.x0, -info.media.y0),
-                                      mupdf.fz_scale(scale, scale))
-                pix = mupdf.fz_new_pixmap_with_bbox(mupdf.fz_device_cmyk(), mupdf.FzIrect(x0, y0, x1, y1),
-                                                    seps, 0)
-                # blank paper, as fz_new_pixmap_from_page_with_separations clears it
-                mupdf.fz_clear_pixmap_with_value(pix, 0xFF)
-                dev = mupdf.fz_new_draw_device(ctm, pix)
-                try:
-                    mupdf.fz_run_page(page, dev, mupdf.FzMatrix(), mupdf.FzCookie())
-                    mupdf.fz_close_device(dev)
-                finally:
-                    dev = None
-                h, w, n = pix.h(), pix.w(), pix.n()
-                stride = pix.stride()
-                raw = np.frombuffer(mupdf.fz_pixmap_samples_memoryview(pix), np.uint8)
-                samples = raw.reshape(h, stride)[:, : w * n].reshape(h, w, n)
-                if n != 4 + len(names):
-                    raise InputError(f"page {info.number}: MuPDF drew {n} planes for {4 + len(names)} inks", path)
-                planes = [(ink, _coverage_u8(samples[:, :, i]))
-                          for i, ink in enumerate(list(PROCESS_INKS) + names)]
-                del samples, raw, pix
-            except InputError:
-                raise
-            except Exception as e:
-                raise InputError(f"page {info.number} cannot be rendered ({_mupdf_message(e)})", path) from None
-            engine_note = (f"rasterised by {mupdf_version()} at {dpi:g} dpi: CMYK + spot separations, "
-                           "overprint simulated")
-            jobs.append(_finish(planes, info, doc, dpi, path, engine_note, notes, box))
+                planes = _whole_planes(raster)
+            finally:
+                raster.close()
+            jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box))
     if warnings:
         extra = tuple(f"MuPDF: {w[:160]}" for w in warnings[:5])
         jobs = [Job(j.separations, j.dpi, j.source, j.icc_profile, j.icc_description, j.notes + extra)
@@ -606,65 +719,318 @@ def _map_gs_plates(files: list[Path], base: str, listed: list[bytes], path: Path
     return pairs
 
 
-def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float) -> list[Job]:
-    from inkproof.io.tiff import read_plates
+class _GsRun:
+    """One Ghostscript ``tiffsep`` run over the selected pages, its plates in a private temporary
+    folder that ``close`` deletes. Always ``-dSAFER``, bounded by ``timeout`` seconds."""
 
-    exe = _gs_executable()
-    version = gs_version() or "Ghostscript"
-    scale = dpi / _PT_PER_INCH
-    order = sorted(doc.pages, key=lambda p: p.number)  # gs writes the pages in document order
-    for info in order:
-        _check_size(_pixel_window(info, scale), 4, info.number, dpi, path)
-    jobs: dict[int, Job] = {}
-    with tempfile.TemporaryDirectory(prefix="inkproof-gs-") as tmp:
-        out = Path(tmp)
+    def __init__(self, path: Path, doc: _DocInfo, dpi: float, timeout: float, *, streamed: bool = False):
+        exe = _gs_executable()
+        self.version = gs_version() or "Ghostscript"
+        self.path, self.dpi = path, dpi
+        self.order = sorted(doc.pages, key=lambda p: p.number)  # gs writes the pages in document order
+        scale = dpi / _PT_PER_INCH
+        for info in self.order:
+            _check_size(_pixel_window(info, scale), 4, info.number, dpi, path, streamed=streamed)
+        self._tmp = tempfile.TemporaryDirectory(prefix="inkproof-gs-")
+        self._rasters: list[_GsRaster] = []
+        out = Path(self._tmp.name)
+        self.folder = out
         cmd = [exe, "-q", "-dSAFER", "-dBATCH", "-dNOPAUSE", "-dNOPROMPT", "-sDEVICE=tiffsep",
                f"-r{float(dpi)!r}", "-dOverprint=/enable", "-dPrintSpotCMYK=true", "-sCompression=lzw",
-               "-sPageList=" + ",".join(str(p.number) for p in order),
+               "-sPageList=" + ",".join(str(p.number) for p in self.order),
                f"-sOutputFile={out / 'p%d.tif'}", "-f", str(path)]
         try:
             run = subprocess.run(cmd, capture_output=True, timeout=timeout, check=False, stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
+            self.close()
             raise InputError(f"Ghostscript did not finish within {timeout:g} s (the time limit); "
                              "try a lower --dpi or fewer pages", path) from None
         except OSError as e:
+            self.close()
             raise DeviceError(f"cannot run Ghostscript ({e.strerror}); {_INSTALL_GS}") from None
         messages = run.stdout + b"\n" + run.stderr
-        listed = list(dict.fromkeys(m["name"] for m in _SEPARATION_LINE.finditer(messages)))
-        errors = [" ".join(e.decode("latin-1").replace("*", " ").split())
-                  for e in _GS_ERROR_LINE.findall(messages)]
-        for k, info in enumerate(order, start=1):
-            base = f"p{k}"
-            files = sorted(out.glob(f"{base}(*).tif"))
-            if not files or run.returncode != 0:
-                why = errors[0] if errors else f"exit status {run.returncode}, no plates written"
-                raise InputError(f"Ghostscript could not render page {info.number} ({why[:200]})", path)
+        self.listed = list(dict.fromkeys(m["name"] for m in _SEPARATION_LINE.finditer(messages)))
+        self.errors = [" ".join(e.decode("latin-1").replace("*", " ").split())
+                       for e in _GS_ERROR_LINE.findall(messages)]
+        self.returncode = run.returncode
+
+    def engine_note(self) -> str:
+        return (f"rasterised by {self.version} tiffsep at {self.dpi:g} dpi: CMYK + spot separations, "
+                "-dOverprint=/enable")
+
+    def raster(self, info: _PageInfo, notes: list[str]) -> "_GsRaster":
+        """The plates Ghostscript wrote for ``info``'s page, cut to its shown window."""
+        k = next(i for i, p in enumerate(self.order, start=1) if p.number == info.number)
+        base = f"p{k}"
+        files = sorted(self.folder.glob(f"{base}(*).tif"))
+        if not files or self.returncode != 0:
+            why = self.errors[0] if self.errors else f"exit status {self.returncode}, no plates written"
+            raise InputError(f"Ghostscript could not render page {info.number} ({why[:200]})", self.path)
+        mapped = [(_ink_name(ink, notes), f)
+                  for ink, f in _map_gs_plates(files, base, self.listed, self.path, info.number)]
+        rank = {n: i for i, n in enumerate(list(PROCESS_INKS) + list(info.inks))}
+        mapped.sort(key=lambda x: rank.get(x[0], len(rank)))  # MuPDF's order, so both engines agree
+        raster = _GsRaster(mapped, _pixel_window(info, self.dpi / _PT_PER_INCH), self.path, info.number)
+        raster.folder = self.folder
+        self._rasters.append(raster)
+        return raster
+
+    def close(self) -> None:
+        for r in self._rasters:
+            r.close()
+        self._rasters = []
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+
+class _GsRaster:
+    """One page's tiffsep plates read strip by strip and cut to the shown window.
+
+    tiffsep writes 8-bit BlackIsZero plates with the ink inverted (255 = no ink, ``gdevtsep.c``),
+    in LZW strips of a few rows; each band decodes only the strips it covers, and returns
+    subtractive samples (0 = no ink, as MuPDF's) so both engines feed the same coverage formula.
+    Ghostscript may round the media box a pixel smaller than the window: rows and columns past a
+    plate's edge are no ink. A process plate tiffsep did not write is no ink.
+    """
+
+    strip_rows = 1  # any rows: the plates are whole on disk
+
+    def __init__(self, plates: list[tuple[str, Path]], window, path: Path, number: int):
+        import tifffile
+
+        from inkproof.io import tiff as tiffio
+
+        self.number, self._path = number, path
+        self.window = window
+        x0, y0, x1, y1 = window
+        self.shape = (y1 - y0, x1 - x0)
+        spots = [n for n, _ in plates if n not in PROCESS_INKS]
+        self.inks = PROCESS_INKS + tuple(spots)
+        self._plates = []  # (channel, TiffFile, page, rows per strip, (h, w), inverted, [cached strip])
+        try:
+            for ink, f in plates:
+                try:
+                    tif = tifffile.TiffFile(f)
+                    page = tif.pages.first
+                except tiffio._TIFF_ERRORS as e:
+                    raise InputError(f"page {number}: Ghostscript's plate {f.name!r} is unreadable "
+                                     f"({tiffio._describe(e)})", path) from None
+                self._plates.append([self.inks.index(ink), tif, page, *self._layout(page, f)])
+        except BaseException:
+            self.close()
+            raise
+
+    def _layout(self, page, f: Path):
+        h, w = int(page.imagelength), int(page.imagewidth)
+        rps = min(int(page.rowsperstrip or h), h)
+        photometric = int(page.photometric)
+        if page.is_tiled or int(page.samplesperpixel) != 1 or page.bitspersample != 8 \
+                or photometric not in (0, 1) or len(page.dataoffsets) != -(-h // rps):
+            raise InputError(f"page {self.number}: Ghostscript's plate {f.name!r} is not an 8-bit grey "
+                             "stripped TIFF", self._path)
+        return rps, (h, w), photometric == 1, [None, None]
+
+    def rows(self, r0: int, r1: int, channels: Sequence[int] | None = None) -> np.ndarray:
+        """Window rows ``r0``…``r1`` as subtractive uint8 samples, (r1 − r0) × W × len(inks) (or only
+        the ``channels`` given, in that order; only their plates are decoded)."""
+        from inkproof.io import tiff as tiffio
+
+        channels = list(range(len(self.inks))) if channels is None else list(channels)
+        x0, y0, x1, _ = self.window
+        h, w = self.shape
+        out = np.zeros((r1 - r0, w, len(channels)), np.uint8)
+        for channel, tif, page, rps, (ph, pw), inverted, cache in self._plates:
+            if channel not in channels:
+                continue
+            k = channels.index(channel)
+            top, bottom = y0 + r0, min(y0 + r1, ph)
+            right = min(x1, pw)
+            if bottom <= top or right <= x0:
+                continue
+            for s in range(top // rps, (bottom - 1) // rps + 1):
+                if cache[0] != s:
+                    tif.filehandle.seek(page.dataoffsets[s])
+                    data = tif.filehandle.read(page.databytecounts[s])
+                    try:
+                        seg, _, _ = page.decode(data, s, jpegtables=page.jpegtables)
+                    except tiffio._TIFF_ERRORS as e:
+                        raise InputError(f"page {self.number}: cannot decode strip {s} of Ghostscript's "
+                                         f"plate ({tiffio._describe(e)})", self._path) from None
+                    seg = seg.reshape(-1, pw)
+                    cache[:] = [s, np.subtract(255, seg, dtype=np.uint8) if inverted else seg]
+                seg = cache[1]
+                lo, hi = max(top, s * rps), min(bottom, (s + 1) * rps)
+                out[lo - top: hi - top, : right - x0, k] = seg[lo - s * rps: hi - s * rps, x0:right]
+        return out
+
+    def quiet(self):
+        return nullcontext([])
+
+    def close(self) -> None:
+        for plate in self._plates:
+            plate[1].close()
+        self._plates = []
+
+
+def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float) -> list[Job]:
+    jobs: dict[int, Job] = {}
+    run = _GsRun(path, doc, dpi, timeout)
+    try:
+        for info in run.order:
             notes: list[str] = []
-            planes = []
-            window = _pixel_window(info, scale)
-            x0, y0, x1, y1 = window
-            mapped = [(_ink_name(ink, notes), f)
-                      for ink, f in _map_gs_plates(files, base, listed, path, info.number)]
-            rank = {n: i for i, n in enumerate(list(PROCESS_INKS) + list(info.inks))}
-            mapped.sort(key=lambda x: rank.get(x[0], len(rank)))  # MuPDF's order, so both engines agree
-            for i, (ink, f) in enumerate(mapped):
-                safe = f.with_name(f"plate{k}_{i}(ink).tif")  # read_plates parses the file name; the ink is known
-                f.rename(safe)
-                coverage = read_plates([safe]).separations[0].coverage
-                h, w = coverage.shape
-                if x1 > w or y1 > h:  # Ghostscript rounded the media box a pixel smaller
-                    pad = np.zeros((max(h, y1), max(w, x1)), np.float32)
-                    pad[:h, :w] = coverage
-                    coverage = pad
-                planes.append((ink, np.ascontiguousarray(coverage[y0:y1, x0:x1])))
-            engine_note = (f"rasterised by {version} tiffsep at {dpi:g} dpi: CMYK + spot separations, "
-                           "-dOverprint=/enable")
-            jobs[info.number] = _finish(planes, info, doc, dpi, path, engine_note, notes, box)
+            raster = run.raster(info, notes)
+            planes = _whole_planes(raster)
+            raster.close()
+            jobs[info.number] = _finish(planes, info, doc, dpi, path, run.engine_note(), notes, box)
+    finally:
+        run.close()
     return [jobs[p.number] for p in doc.pages]
 
 
 # --------------------------------------------------------------------------------------------
+# Band reader
+
+
+class PdfPageBands:
+    """One PDF page's ink plates in bands of rows: what ``read_pdf`` returns for the page (same
+    plates, names, order, samples, dpi, profile and notes), never held whole.
+
+    ``bands(rows)`` yields (first row, samples) top to bottom: uint8 rows × W × len(names), channel
+    i = ``names[i]``, subtractive (0 = no ink, 255 = solid; coverage = v / 255 exactly as
+    ``read_pdf`` computes it). Both readers draw (MuPDF) or read (Ghostscript) the page in the same
+    strips, so a band's samples are byte-identical to the same rows of the whole-page plates.
+
+    Which spot inks print inside the shown box must be known before the first band (they name the
+    plates, and an ink the box never shows is no plate, as in ``read_pdf``): opening scans the spot
+    planes band by band until every spot has shown ink — at once for a page whose spots print near
+    its top, the whole page (one extra rasterisation with MuPDF) when a declared spot never prints.
+    Memory: one band's samples (MuPDF: plus the page's display list and MuPDF's resource store).
+    The Ghostscript engine renders the page once on opening into a private temporary folder
+    (compressed plates on disk) that ``close`` deletes. Use as a context manager.
+    """
+
+    def __init__(self, raster, info: _PageInfo, doc: _DocInfo, dpi: float, box: Box, path: Path,
+                 engine_note: str, notes: list[str], on_close):
+        self._raster, self._on_close = raster, on_close
+        #: the private folder holding Ghostscript's plates until ``close`` (None for MuPDF)
+        self.scratch: Path | None = getattr(raster, "folder", None)
+        self.path = path
+        self.page = info.number
+        self.shape = raster.shape
+        self.dpi = (dpi, dpi)
+        self.strip_rows = raster.strip_rows
+        self.icc_profile, self.icc_description = doc.icc_profile, doc.icc_description
+        spots = [i for i, n in enumerate(raster.inks) if n not in PROCESS_INKS]
+        printed = self._printed(spots)
+        painted = [raster.inks[i] for i in spots if printed[i]]
+        unpainted = [raster.inks[i] for i in spots if not printed[i]]
+        self._channels = [raster.inks.index(n) for n in PROCESS_INKS] + [raster.inks.index(n) for n in painted]
+        self.names = PROCESS_INKS + tuple(painted)
+        self.notes = _page_notes(info, doc, box, engine_note, notes, painted, unpainted)
+        #: what the engine warned about while drawing the bands (after ``notes`` were fixed)
+        self.warnings: list[str] = []
+
+    def _printed(self, spots: list[int]) -> dict[int, bool]:
+        found = dict.fromkeys(spots, False)
+        h, w = self.shape
+        step = _rows_per_band(self.strip_rows, w, _SCAN_PX)
+        r0 = 0
+        while r0 < h and not all(found.values()):
+            todo = [i for i in spots if not found[i]]
+            raw = self._raster.rows(r0, min(h, r0 + step), todo)
+            for k, i in enumerate(todo):
+                found[i] = bool(raw[..., k].any())
+            r0 += step
+        return found
+
+    def band_rows(self, max_px: int) -> int:
+        """Rows per band: a multiple of the engine's strip height, at most ``max_px`` pixels (≥ one strip)."""
+        return _rows_per_band(self.strip_rows, self.shape[1], max_px)
+
+    def bands(self, rows: int) -> Iterator[tuple[int, np.ndarray]]:
+        """(first row, uint8 samples rows × W × len(names)) per band, top to bottom; ``rows`` a
+        multiple of ``strip_rows``."""
+        if rows < 1 or rows % self.strip_rows:
+            raise ValueError(f"bands of {rows} rows: use a multiple of {self.strip_rows}")
+        h = self.shape[0]
+        for r0 in range(0, h, rows):
+            with self._raster.quiet() as warnings:
+                raw = self._raster.rows(r0, min(h, r0 + rows), self._channels)
+            self.warnings.extend(w for w in warnings if w not in self.warnings)
+            yield r0, raw
+
+    def close(self) -> None:
+        if self._on_close is not None:
+            self._on_close()
+            self._on_close = None
+
+    def __enter__(self) -> "PdfPageBands":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, engine: Engine = "mupdf",
+                  box: Box = "trim", timeout: float = GS_TIMEOUT_S) -> PdfPageBands:
+    """Open page ``page`` (1-based) of a PDF for reading in bands (``PdfPageBands``).
+
+    Domain and errors as ``read_pdf`` with one page, except the size limit: a page is refused only
+    past ``MAX_STREAM_PIXELS``, since no plane is ever held whole. Close it (or use ``with``).
+    """
+    path = Path(path)
+    dpi = _check_options(path, engine, box, dpi)
+    doc = _read_structure(path, [page], box)
+    info = doc.pages[0]
+    notes: list[str] = []
+    if engine == "gs":
+        run = _GsRun(path, doc, dpi, float(timeout), streamed=True)
+        try:
+            raster = run.raster(info, notes)
+            return PdfPageBands(raster, info, doc, dpi, box, path, run.engine_note(), notes, run.close)
+        except BaseException:
+            run.close()
+            raise
+    mupdf = _mupdf()
+    with _quiet_mupdf() as warnings:
+        fzdoc, _ = _open(mupdf, path)
+        raster = _MupdfRaster(mupdf, fzdoc, info, dpi, path, notes, streamed=True)
+        try:
+            bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, raster.close)
+        except BaseException:
+            raster.close()
+            raise
+    if warnings:  # as read_pdf notes them (from the drawing done so far: the spot scan)
+        bands.notes += tuple(f"MuPDF: {w[:160]}" for w in warnings[:5])
+    return bands
+
+
+def pdf_page_shape(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, box: Box = "trim") -> tuple[int, int]:
+    """(height, width) in pixels of page ``page`` shown at ``dpi`` — what ``read_pdf`` and
+    ``open_pdf_page`` would rasterise — from the document structure alone (nothing is drawn)."""
+    path = Path(path)
+    dpi = _check_options(path, "mupdf", box, dpi)
+    info = _read_structure(path, [page], box).pages[0]
+    x0, y0, x1, y1 = _pixel_window(info, dpi / _PT_PER_INCH)
+    return (y1 - y0, x1 - x0)
+
+
+# --------------------------------------------------------------------------------------------
 # Public entry point
+
+
+def _check_options(path: Path, engine: str, box: str, dpi) -> float:
+    if engine not in _ENGINES:
+        raise InputError(f"unknown PDF engine {engine!r}: choose {' or '.join(_ENGINES)}")
+    if box not in _BOX_NAMES:
+        raise InputError(f"unknown page box {box!r}: choose trim, bleed or media")
+    if not (isinstance(dpi, (int, float)) and math.isfinite(dpi) and dpi > 0):
+        raise InputError(f"resolution must be a positive number of dpi, not {dpi!r}")
+    if engine == "gs":
+        _gs_executable()  # say so before any work when Ghostscript is missing
+    _check_file(path)
+    return float(dpi)
 
 
 def read_pdf(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | Sequence[int] | None = None,
@@ -678,25 +1044,18 @@ def read_pdf(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | S
     (always) then each spot ink painted on the page, in the engine's order of discovery, float32
     coverage in [0, 1] quantised to 1/255, ``dpi`` both ways; ``icc_profile`` from the output
     intent; ``notes`` say page, engine and version, box and size, spot inks, output intent, repairs.
+    For pages too large to hold, read in bands with ``open_pdf_page`` (the same samples).
 
     Raises ``InputError`` (one line, naming the file): missing, empty, not a PDF, truncated,
     damaged, encrypted, page out of range or bad page selection, empty box, raster too large,
     Ghostscript failing or timing out. ``DeviceError``: PyMuPDF or Ghostscript missing.
     """
     path = Path(path)
-    if engine not in _ENGINES:
-        raise InputError(f"unknown PDF engine {engine!r}: choose {' or '.join(_ENGINES)}")
-    if box not in _BOX_NAMES:
-        raise InputError(f"unknown page box {box!r}: choose trim, bleed or media")
-    if not (isinstance(dpi, (int, float)) and math.isfinite(dpi) and dpi > 0):
-        raise InputError(f"resolution must be a positive number of dpi, not {dpi!r}")
-    if engine == "gs":
-        _gs_executable()  # say so before any work when Ghostscript is missing
-    _check_file(path)
+    dpi = _check_options(path, engine, box, dpi)
     doc = _read_structure(path, pages, box)
     if engine == "gs":
-        return _render_gs(path, doc, float(dpi), box, float(timeout))
-    return _render_mupdf(path, doc, float(dpi), box)
+        return _render_gs(path, doc, dpi, box, float(timeout))
+    return _render_mupdf(path, doc, dpi, box)
 
 
 # --------------------------------------------------------------------------------------------
