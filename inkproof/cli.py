@@ -109,7 +109,7 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--bits", type=int, choices=[8, 16], default=S)
     o.add_argument("--stream", choices=["auto", "always", "never"], default=S,
-                   help="proof a TIFF band by band in bounded memory: auto (from 32 Mpx), always, never")
+                   help="proof a TIFF or PDF page band by band in bounded memory: auto (from 32 Mpx), always, never")
     o.add_argument("--sweep", type=_sweep_count, default=S, metavar="N",
                    help="N views as the head moves left to right: -o .png (animated), .gif or .mp4, "
                         "plus a contact sheet NAME-sheet.png")
