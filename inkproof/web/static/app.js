@@ -1,0 +1,576 @@
+// inkproof view: the page (docs/viewer.md, "Page").
+//
+// One state object, one render loop. Each requestAnimationFrame renders the proof with the
+// current eye, environment and settings; the eye comes from one of
+//   'camera'  — the server's answer to the last posted webcam frame (POST /api/frame),
+//   'pointer' — the mouse / touch position over the view area (the paper's fallback),
+//   'fixed'   — the test switch eye=x,y,z, or a frozen frame's face;
+// the environment is the live video (the renderer builds the cube map from it on the GPU), a still
+// frame, a preset cube or an uploaded HDR cube from the server.
+
+import { createRenderer } from './gl/renderer.js';
+import * as api from './api.js';
+import { FramePoster, everyVideoFrame, jpegBase64, openCamera } from './camera.js';
+import { dispatchPointerAt, steerWithPointer } from './pointer.js';
+import { ID1_WIDTH_MM, clearCalibration, saveCalibration, screenScale } from './screen.js';
+import { readSwitches } from './switches.js';
+import * as ui from './ui.js';
+
+// Ink sliders post at most this often (a recomputation of the static layers takes ~0.1–1 s).
+const INKS_DEBOUNCE_MS = 250;
+// Timing statistics over the last this many frames.
+const TIMING_WINDOW = 120;
+// The timing panel is redrawn this often (not every frame: DOM updates cost render time).
+const TIMING_PANEL_MS = 250;
+
+const state = {
+  scene: null,
+  renderer: null,
+  switches: null,
+  eye: [0, 0, 500],
+  eyeSource: 'pointer',
+  eyeFrameTime: null,        // capture time (page clock, ms) of the camera frame the eye came from
+  faceFound: null,           // null: no camera answer yet
+  camera: 'off',             // 'asking' (getUserMedia pending) | 'on' | 'off' | 'denied' | 'unavailable'
+  environment: '',           // 'webcam' | 'frame' | 'preset:NAME' | 'file' (--env FILE) | 'uploaded'
+  uploaded: null,            // { file, name } of the last HDR upload
+  cubes: new Map(),          // environment value → { cube, light, faceSize }
+  cameraLight: null,         // the light of the last answered camera frame
+  fallbackNotice: '',        // without a camera: why, and how to look (the notice's first part)
+  frameImage: null,          // freeze=1: the --frame image
+  frameLight: null,
+  frozen: false,
+  frozenFrame: null,         // ImageBitmap of the video frame the user froze
+  viewModel: 'per-pixel',
+  clamp: 'hue',
+  fit: false,
+  inks: {},                  // name → { roughness, f0, metal_fraction } of each metallic ink
+  separations: {},           // name → shown
+  inksTimer: 0,
+  inksInFlight: false,
+  inksDirty: false,
+  poster: null,
+  video: null,
+  stopFrames: null,
+  stopPointer: null,
+  renderMs: [],
+  frameTimes: [],
+  frames: 0,
+  track: [],
+  firstCaptureTime: null,
+  pointerEyes: [],
+  reported: false,
+  lastPanel: 0,
+};
+
+// --- start --------------------------------------------------------------------------------------
+
+async function main() {
+  try {
+    state.switches = readSwitches(location.search);
+  } catch (error) {
+    fail(error);
+    return;
+  }
+  const scene = await api.getJSON('/api/scene');
+  state.scene = scene;
+  state.viewModel = scene.view_model;
+  state.clamp = scene.clamp;
+  state.eye = [...scene.default_eye_mm];
+  for (const [name, ink] of Object.entries(scene.inks)) {
+    if (ink.metallic) state.inks[name] = { roughness: ink.roughness, f0: [...ink.f0], metal_fraction: ink.metal_fraction };
+  }
+  for (const name of scene.separations) state.separations[name] = scene.separations_on?.[name] ?? true;
+  ui.$('job-name').textContent = scene.job;
+  document.title = `inkproof view — ${scene.job}`;
+
+  layoutCanvas();
+  state.renderer = await createRenderer(ui.$('proof'), scene, { fetchBinary: api.fetchBinary, fetchText: api.fetchText });
+
+  ui.bindControls(handlers);
+  ui.buildSeparations(scene.separations, state.separations, (name, on) => {
+    state.separations[name] = on;
+    scheduleInks(0);
+  });
+  ui.buildInks(scene.inks, (name, value) => {
+    state.inks[name] = value;
+    scheduleInks(INKS_DEBOUNCE_MS);
+  });
+  window.addEventListener('resize', () => layoutCanvas());
+
+  await startViewing();
+}
+
+/**
+ * Choose the eye and the environment: a frozen frame (freeze=1 or --frame), the pointer fallback
+ * (--no-webcam), or the camera. While the browser asks for the camera (a user may take a while to
+ * answer its prompt), the proof is already shown under the scene's environment, pointer-steered.
+ */
+async function startViewing() {
+  const sw = state.switches;
+  const scene = state.scene;
+  if (sw.eye) setEye(sw.eye, 'fixed');
+  if (sw.freeze || scene.frozen_frame) {  // freeze=1, or `inkproof view JOB --frame IMAGE`
+    await useFrameImage();
+    startLoop();
+    return;
+  }
+  if (!scene.webcam) {
+    await fallBack('off', 'Webcam off (--no-webcam)');
+    startLoop();
+    return;
+  }
+  state.camera = 'asking';
+  await setEnvironment(defaultEnvironment());
+  if (!sw.eye) startPointer();
+  ui.showNotice('Asking for the camera (its frames stay on this computer)…');
+  startLoop();
+  const video = ui.$('camera-preview');
+  let stream;
+  try {
+    stream = await openCamera(video);
+  } catch (failure) {
+    await fallBack(failure.state ?? 'unavailable', `Camera unavailable (${failure.reason ?? failure.message ?? failure})`);
+    return;
+  }
+  state.video = video;
+  state.camera = 'on';
+  ui.showCameraOn(true);
+  ui.showNotice('');
+  for (const track of stream.getVideoTracks()) {
+    track.addEventListener('ended', () => cameraLost('the camera stopped'));
+  }
+  state.poster = new FramePoster({
+    width: scene.camera.frame_width,
+    height: scene.camera.frame_height,
+    onAnswer: cameraAnswer,
+    onError: (error) => ui.showError(`Head tracking: ${error.message}`),
+  });
+  state.stopFrames = everyVideoFrame(video, (captureTime) => {
+    if (!state.frozen && state.camera === 'on') state.poster.post(video, captureTime);
+  });
+  if (!sw.eye) {
+    state.stopPointer?.();  // the head steers now
+    state.stopPointer = null;
+    state.eyeSource = 'camera';
+  }
+  await setEnvironment('webcam');
+}
+
+function startLoop() {
+  refreshControls();
+  requestAnimationFrame(frame);
+}
+
+/** The scene's own environment (the --env option): a preset, or 'file' for an --env FILE. */
+function defaultEnvironment() {
+  const name = state.scene.environment;
+  return name === 'file' ? 'file' : `preset:${name}`;
+}
+
+/** No camera: the pointer steers the eye, the scene's default environment lights the proof. */
+async function fallBack(cameraState, why) {
+  state.camera = cameraState;
+  ui.showCameraOn(false);
+  // keep an environment the user chose meanwhile; the live video is gone
+  if (!state.environment || state.environment === 'webcam') await setEnvironment(defaultEnvironment());
+  if (!state.switches.eye) startPointer();
+  const look = state.switches.eye ? 'the eye is fixed by the URL (eye=)' : 'move the mouse or drag to look';
+  state.fallbackNotice = `${why} — ${look}`;
+  showFallbackNotice();
+}
+
+/** The fallback's notice names the environment in use, and follows the user's choice of it. */
+function showFallbackNotice() {
+  if (!state.fallbackNotice) return;
+  const env = state.environment;
+  const name = { file: 'the --env file', frame: 'the --frame image', uploaded: state.uploaded?.name }[env] ?? env.replace(/^preset:/, '');
+  ui.showNotice(`${state.fallbackNotice}; environment: ${name}`);
+}
+
+function cameraLost(reason) {
+  if (state.camera !== 'on') return;
+  state.stopFrames?.();
+  fallBack('unavailable', `Camera unavailable (${reason})`).catch(fail);
+  refreshControls();
+}
+
+function startPointer() {
+  state.eyeSource = 'pointer';
+  state.stopPointer?.();
+  state.stopPointer = steerWithPointer(ui.$('view'), state.scene.default_eye_mm[2], (eye) => {
+    if (!state.frozen && state.eyeSource === 'pointer') setEye(eye, 'pointer');
+  });
+}
+
+/**
+ * freeze=1: the server's --frame image is the environment (no camera). It is posted once to
+ * /api/frame?still=1, which locates the face and the light in that one frame as `inkproof proof
+ * --webcam FRAME` does; the eye is eye= if given, else the frame's face, else pointer-steered.
+ */
+async function useFrameImage() {
+  state.camera = 'off';
+  const blob = await (await api.request('/api/frame-image')).blob();
+  const image = new Image();
+  image.src = URL.createObjectURL(blob);
+  await image.decode();
+  state.frameImage = image;
+  const answer = await (await api.request('/api/frame?still=1', {
+    method: 'POST', headers: { 'Content-Type': blob.type || 'image/png', 'X-Frame-Time': performance.now().toFixed(3) }, body: blob,
+  })).json();
+  state.frameLight = answer.light;
+  await setEnvironment('frame');
+  const fromFace = !state.switches.eye && answer.found;
+  if (fromFace) setEye(answer.eye_mm, 'frame');
+  else if (!state.switches.eye) startPointer();
+  const look = state.switches.eye ? 'the eye is fixed by the URL (eye=)'
+    : fromFace ? 'the eye is the face in the frame' : 'no face in the frame: move the mouse or drag to look';
+  state.fallbackNotice = `Frozen frame (--frame), no camera — ${look}`;
+  showFallbackNotice();
+}
+
+// --- camera answers -----------------------------------------------------------------------------
+
+function cameraAnswer(answer, captureTime) {
+  state.cameraLight = answer.light;
+  state.faceFound = answer.found;
+  if (state.environment === 'webcam' && !state.frozen) state.renderer.setLight(answer.light);
+  if (state.eyeSource === 'camera' && !state.frozen) {
+    setEye(answer.eye_mm, 'camera');
+    state.eyeFrameTime = captureTime;
+  }
+  if (state.firstCaptureTime == null) state.firstCaptureTime = captureTime;
+  if (state.switches.track != null) {
+    state.track.push({
+      t_ms: captureTime - state.firstCaptureTime,
+      eye_mm: answer.eye_mm,
+      found: answer.found,
+      age_ms: performance.now() - captureTime,
+    });
+  }
+}
+
+function setEye(eye, source) {
+  state.eye = eye.map(Number);
+  state.eyeSource = source;
+  if (source !== 'camera') state.eyeFrameTime = null;
+}
+
+// --- environment --------------------------------------------------------------------------------
+
+async function loadCube(value) {
+  const faceSize = state.scene.face_size;
+  const cached = state.cubes.get(value);
+  if (cached && cached.faceSize === faceSize) return cached;
+  let response;
+  if (value === 'uploaded') {
+    const { file } = state.uploaded;
+    response = await api.postBytes('/api/environment', file, { 'X-Filename': file.name });
+  } else {
+    const name = value === 'file' ? 'file' : value.slice('preset:'.length);
+    response = await api.request(`/api/environment/${encodeURIComponent(name)}`);
+  }
+  const entry = { ...(await api.environmentFrom(response)), faceSize: Number(response.headers.get('X-Inkproof-Face-Size') ?? faceSize) };
+  state.cubes.set(value, entry);
+  return entry;
+}
+
+async function setEnvironment(value) {
+  const r = state.renderer;
+  if (value === 'webcam') {
+    r.setEnvironmentSource(state.frozen && state.frozenFrame ? state.frozenFrame : state.video);
+    if (state.cameraLight) r.setLight(state.cameraLight);
+  } else if (value === 'frame') {
+    r.setEnvironmentSource(state.frameImage);
+    if (state.frameLight) r.setLight(state.frameLight);
+  } else {
+    const { cube, light, faceSize } = await loadCube(value);
+    r.setEnvironmentCube(cube, faceSize);
+    if (light) r.setLight(light);
+  }
+  state.environment = value;
+  refreshControls();
+  showFallbackNotice();
+}
+
+// --- inks ---------------------------------------------------------------------------------------
+
+function scheduleInks(delayMs) {
+  clearTimeout(state.inksTimer);
+  state.inksTimer = setTimeout(() => sendInks().catch(fail), delayMs);
+}
+
+async function sendInks() {
+  if (state.inksInFlight) {
+    state.inksDirty = true;
+    return;
+  }
+  state.inksInFlight = true;
+  try {
+    const previousFaceSize = state.scene.face_size;
+    const scene = await api.postJSON('/api/inks', { inks: state.inks, separations: state.separations });
+    state.scene = scene;
+    await state.renderer.setLayers(scene);
+    const cubeBased = !['webcam', 'frame'].includes(state.environment);
+    if (cubeBased && scene.face_size !== previousFaceSize) await setEnvironment(state.environment);
+  } finally {
+    state.inksInFlight = false;
+  }
+  if (state.inksDirty) {
+    state.inksDirty = false;
+    await sendInks();
+  }
+}
+
+// --- user actions -------------------------------------------------------------------------------
+
+const handlers = {
+  currentEnvironment: () => state.environment,
+  environment: (value) => setEnvironment(value).catch(fail),
+  async upload(file) {
+    try {
+      state.uploaded = { file, name: file.name };
+      state.cubes.delete('uploaded');
+      await setEnvironment('uploaded');
+    } catch (error) {
+      fail(error);
+    }
+  },
+  async freeze(on) {
+    try {
+      if (on && state.environment === 'webcam' && state.video) {
+        state.frozenFrame = await createImageBitmap(state.video);
+      }
+      state.frozen = on;
+      if (state.environment === 'webcam') await setEnvironment('webcam');
+      if (!on) {
+        state.frozenFrame?.close?.();
+        state.frozenFrame = null;
+      }
+    } catch (error) {
+      fail(error);
+    }
+  },
+  viewModel: (value) => { state.viewModel = value; },
+  clamp: (value) => { state.clamp = value; },
+  fit: (on) => { state.fit = on; layoutCanvas(); },
+  async saveProof() {
+    try {
+      ui.showPath('save-proof-path', 'saving…');
+      const { path } = await api.postJSON('/api/save-proof', proofRequest());
+      ui.showPath('save-proof-path', path);
+    } catch (error) {
+      ui.showPath('save-proof-path', '');
+      fail(error);
+    }
+  },
+  async saveInks() {
+    try {
+      const { path } = await api.postJSON('/api/save-inks', { inks: state.inks });
+      ui.showPath('save-inks-path', path);
+    } catch (error) {
+      fail(error);
+    }
+  },
+  previewCalibration(value) {
+    if (Number.isFinite(value) && value > 0) ui.showCalibration(value, ID1_WIDTH_MM);
+  },
+  saveCalibration(value) {
+    try {
+      saveCalibration(value);
+      layoutCanvas();
+    } catch (error) {
+      fail(error);
+    }
+  },
+  resetCalibration() {
+    clearCalibration();
+    layoutCanvas();
+  },
+};
+
+/** The body of POST /api/save-proof: what is on the screen now. */
+function proofRequest() {
+  const body = {
+    eye_mm: state.eye, view_model: state.viewModel, clamp: state.clamp,
+    eye_source: { camera: 'head tracking (browser camera)', pointer: 'mouse / touch', fixed: 'fixed' }[state.eyeSource],
+  };
+  if (state.environment === 'webcam' || state.environment === 'frame') {
+    body.environment = 'webcam';
+    const still = state.environment === 'frame' ? state.frameImage : state.frozenFrame ?? state.video;
+    body.frame = jpegBase64(still);
+  } else {
+    body.environment = state.environment;  // 'preset:NAME', 'file' or 'uploaded'
+  }
+  return body;
+}
+
+function refreshControls() {
+  ui.setEnvironmentChoices({
+    webcam: state.camera === 'on',
+    frame: state.frameImage != null,
+    presets: state.scene.environments,
+    file: state.scene.environment === 'file',
+    uploaded: state.uploaded?.name,
+    selected: state.environment,
+  });
+  ui.setViewSettings({
+    viewModel: state.viewModel, clamp: state.clamp, frozen: state.frozen,
+    freezeEnabled: state.camera === 'on' || state.eyeSource === 'pointer',
+  });
+}
+
+// --- physical size ------------------------------------------------------------------------------
+
+/** Size the canvas: the page at its physical size (or the test switches' sizes), fitted on request. */
+function layoutCanvas() {
+  const canvas = ui.$('proof');
+  const scene = state.scene;
+  const sw = state.switches;
+  const dpr = window.devicePixelRatio || 1;
+  const { cssPxPerMm, source } = screenScale(scene);
+  let device;
+  let css;
+  let shown = 1;
+  if (sw.canvas || sw.scale) {
+    device = sw.canvas ?? [scene.width, scene.height];
+    css = device.map((v) => v / dpr);
+    shown = css[0] / (scene.page_mm[0] * cssPxPerMm);
+  } else {
+    css = scene.page_mm.map((mm) => mm * cssPxPerMm);
+    if (state.fit) {
+      const area = ui.$('view').getBoundingClientRect();
+      shown = Math.min(1, area.width / css[0], area.height / css[1]);
+      css = css.map((v) => v * shown);
+    }
+    device = css.map((v) => Math.max(1, Math.round(v * dpr)));
+  }
+  canvas.width = device[0];
+  canvas.height = device[1];
+  canvas.style.width = `${css[0]}px`;
+  canvas.style.height = `${css[1]}px`;
+  ui.showSize({ pageMm: scene.page_mm, cssPxPerMm, source, shownFraction: shown, canvas: device });
+  ui.showCalibration(cssPxPerMm, ID1_WIDTH_MM);
+}
+
+// --- the frame loop -----------------------------------------------------------------------------
+
+function frame(now) {
+  requestAnimationFrame(frame);
+  const sw = state.switches;
+  // test switch pointer=: one synthetic move per frame, through the page's own listener
+  const settled = state.camera !== 'asking';
+  if (sw.pointer.length && settled && state.frames >= 1 && state.pointerEyes.length < sw.pointer.length) {
+    const [fx, fy] = sw.pointer[state.pointerEyes.length];
+    dispatchPointerAt(ui.$('view'), fx, fy);
+    state.pointerEyes.push([...state.eye]);
+  }
+  // no scale: the renderer fits the page to the canvas, which layoutCanvas sized to the page
+  const { ms } = state.renderer.render({ eye_mm: state.eye, clamp: state.clamp, viewModel: state.viewModel });
+  state.frames += 1;
+  push(state.renderMs, ms);
+  push(state.frameTimes, now);
+  if (now - state.lastPanel > TIMING_PANEL_MS) {
+    state.lastPanel = now;
+    ui.showTiming(timing(now));
+  }
+  if (sw.report && !state.reported && settled && reportDue()) {
+    state.reported = true;
+    // read back now, in the task that rendered (the drawing buffer is not preserved)
+    const pixels = state.renderer.readPixels();
+    report(pixels, now).catch(fail);
+  }
+}
+
+function push(list, value) {
+  list.push(value);
+  if (list.length > TIMING_WINDOW) list.shift();
+}
+
+function timing(now) {
+  const times = state.frameTimes;
+  const span = times.length > 1 ? times[times.length - 1] - times[0] : 0;
+  const poster = state.poster;
+  return {
+    renderMs: percentile(state.renderMs, 0.5),
+    fps: span > 0 ? (1000 * (times.length - 1)) / span : null,
+    eyeAgeMs: state.eyeFrameTime == null ? null : now - state.eyeFrameTime,
+    posted: poster?.posted ?? null,
+    answered: poster?.answered ?? null,
+    dropped: poster?.dropped ?? null,
+    faceFound: state.faceFound,
+    eye: state.eye,
+  };
+}
+
+function percentile(values, q) {
+  if (!values.length) return null;
+  const sorted = [...values].sort((a, b) => a - b);
+  return sorted[Math.min(sorted.length - 1, Math.floor(q * sorted.length))];
+}
+
+// --- reports (test switch report=) --------------------------------------------------------------
+
+function reportDue() {
+  const sw = state.switches;
+  if (state.pointerEyes.length < sw.pointer.length) return false;
+  if (sw.track != null) {
+    if (state.camera !== 'on') return state.frames >= sw.frames;
+    const last = state.track[state.track.length - 1];
+    return last != null && last.t_ms >= sw.track;
+  }
+  return state.frames >= sw.frames;
+}
+
+async function report(pixels, now) {
+  const sw = state.switches;
+  const canvas = ui.$('proof');
+  const t = timing(now);
+  await api.postBytes(
+    `/api/report-pixels?name=${encodeURIComponent(sw.report)}&width=${canvas.width}&height=${canvas.height}`, pixels,
+  );
+  await api.postJSON('/api/report', {
+    name: sw.report,
+    fps: t.fps,
+    render_ms_p50: percentile(state.renderMs, 0.5),
+    render_ms_p95: percentile(state.renderMs, 0.95),
+    frames: state.frames,
+    canvas: [canvas.width, canvas.height],
+    css_px: [parseFloat(canvas.style.width), parseFloat(canvas.style.height)],
+    device_pixel_ratio: window.devicePixelRatio || 1,
+    px_per_mm: screenScale(state.scene).cssPxPerMm,
+    eye_mm: state.eye,
+    eye_source: state.eyeSource,
+    eye_age_ms: t.eyeAgeMs,
+    face_found: state.faceFound,
+    camera: state.camera,
+    indicator: ui.cameraIndicatorText(),
+    notice: ui.noticeText(),
+    environment: state.environment,
+    view_model: state.viewModel,
+    clamp: state.clamp,
+    frozen: state.frozen,
+    frames_posted: state.poster?.posted ?? 0,
+    frames_answered: state.poster?.answered ?? 0,
+    frames_dropped: state.poster?.dropped ?? 0,
+    scene_version: state.scene.version,
+    track: sw.track != null ? state.track : undefined,
+    pointer_eyes: sw.pointer.length ? state.pointerEyes : undefined,
+  });
+}
+
+function fail(error) {
+  console.error(error);
+  const message = String(error?.message ?? error);
+  ui.showError(message);
+  // a test waiting for a report learns of the failure at once instead of timing out
+  const name = state.switches?.report;
+  if (name && !state.reported) {
+    state.reported = true;
+    api.postJSON('/api/report', { name, error: message, camera: state.camera, notice: ui.noticeText() })
+      .catch((e) => console.error(e));
+  }
+}
+
+window.addEventListener('unhandledrejection', (event) => fail(event.reason));
+main().catch(fail);

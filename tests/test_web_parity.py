@@ -1,0 +1,214 @@
+"""The live viewer's GPU renderer against the Python renderer (issue #7: parity).
+
+The real page (``inkproof/web/static``) served by the real ``ViewServer`` runs in headless Chromium
+(WebGL2 on SwiftShader, ``tests/chromium.py``) with a frozen webcam frame and a fixed eye
+(``&freeze=1&eye=…&scale=1&report=NAME``, docs/viewer.md "Test switches"); the canvas it reads back
+is compared with ``render.render_view`` + ``render.finish`` of the same static layers, the same frame
+(``environment_from_frame`` at the scene's face size) and the same eye, in CIELAB (colour-science,
+sRGB decoding) by CIEDE2000, over the whole proof and over the metallic pixels alone.
+
+Chromium is required: without it these tests fail and say how to install it (never skip).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import colour
+import cv2
+import numpy as np
+import pytest
+
+from chromium import launch, require_chromium
+from inkproof import render
+from inkproof.gloss.environment import environment_from_frame, load_environment
+from inkproof.web.server import ViewServer
+
+ROOT = Path(__file__).resolve().parent.parent
+JOB = ROOT / "examples" / "card.tif"
+FRAME_JPEG = ROOT / "examples" / "frames" / "webcam-head-centre.jpg"
+
+#: The issue's parity budget (issue #7, "Done when"): ΔE00 of the canvas read back from the page
+#: against the Python renderer, mean and 95th percentile.
+PARITY_MEAN_DE00 = 1.0
+PARITY_P95_DE00 = 2.5
+#: Seconds the page may take from launch to its pixel report (SwiftShader compiles the shaders on a
+#: shared 2-core machine; a render is ~0.1 s, start-up ~3 s).
+REPORT_TIMEOUT_S = 90.0
+#: Two eyes 300 mm apart (the centred viewer, and one up and to the left): a flat gold print's
+#: reflection moves across the cube map, so its gold must change clearly — in the Python renderer
+#: the metallic pixels change by ΔE00 ≈ 10 on average (measured) — while paper and process ink,
+#: which do not depend on the eye (render.py), must stay exactly as they were.
+EYE_CENTRE = (0.0, 0.0, 500.0)
+EYE_MOVED = (-200.0, 150.0, 400.0)
+#: The gold must change between the eyes by at least this mean ΔE00 on the canvas, and by an
+#: amount within this of the Python renderer's change (the same scene, the same two eyes).
+MIN_GOLD_CHANGE_DE00 = 3.0
+CHANGE_AGREEMENT_DE00 = 1.0
+
+
+#: A synthetic HDR room for the hue clamp: an equirect map, dim (0.05) but for a disc of radius 12°
+#: straight ahead (+z) at 1000× that. Normalised like any HDR map (+z hemisphere mean 0.18), the
+#: disc is at ~7.8, and from the centred eye 98.7 % of the card's gold is over 1 (measured), so
+#: the GPU's clamp_highlights "hue" path, not the in-gamut identity, is what is compared.
+BRIGHT_DISC_DEG = 12.0
+BRIGHT_DISC_RADIANCE = 50.0
+DIM_RADIANCE = 0.05
+
+
+@pytest.fixture(scope="module")
+def bright_hdr(tmp_path_factory) -> Path:
+    h, w = 128, 256
+    v, u = (np.mgrid[0:h, 0:w] + 0.5) / np.array([h, w])[:, None, None]
+    phi, theta = 2 * np.pi * (u - 0.5), np.pi * (0.5 - v)  # environment.py's equirect convention
+    cos_to_front = np.cos(theta) * np.cos(phi)                # d·(0, 0, 1)
+    radiance = np.full((h, w, 3), DIM_RADIANCE, np.float32)
+    radiance[cos_to_front > np.cos(np.radians(BRIGHT_DISC_DEG))] = BRIGHT_DISC_RADIANCE
+    path = tmp_path_factory.mktemp("env") / "bright-disc.hdr"
+    assert cv2.imwrite(str(path), radiance)
+    return path
+
+
+@pytest.fixture(scope="module")
+def frame_png(tmp_path_factory) -> Path:
+    """The example webcam frame as a 640×480 PNG: the page and Python decode the same bytes (no JPEG
+    decoder differences between the browser and OpenCV)."""
+    frame = cv2.imread(str(FRAME_JPEG))
+    assert frame is not None, FRAME_JPEG
+    if frame.shape[:2] != (480, 640):
+        frame = cv2.resize(frame, (640, 480), interpolation=cv2.INTER_AREA)
+    path = tmp_path_factory.mktemp("frame") / "webcam-head-centre.png"
+    assert cv2.imwrite(str(path), frame)
+    return path
+
+
+def _serve(frame_png: Path | None, **opts) -> ViewServer:
+    require_chromium()
+    return ViewServer.for_job(JOB, dict(opts), frame_path=frame_png, webcam=False).start()
+
+
+@pytest.fixture(scope="module")
+def server(frame_png):
+    srv = _serve(frame_png)
+    yield srv
+    srv.stop()
+
+
+def page_pixels(srv: ViewServer, eye, name: str, *, freeze: bool = True) -> np.ndarray:
+    """The page's canvas (RGB uint8, H×W×3) for a fixed eye, one canvas pixel per layer texel, the
+    environment the frozen frame (or, without ``freeze``, the scene's environment); fails with the
+    page's console when no report comes."""
+    eye_arg = ",".join(f"{v:g}" for v in eye)
+    url = f"{srv.url}{'&freeze=1' if freeze else ''}&eye={eye_arg}&scale=1&report={name}"
+    with launch(url) as browser:
+        try:
+            # the page posts the pixels, then its report (or only a report when it fails)
+            report = srv.wait_report(name, REPORT_TIMEOUT_S)
+            assert "error" not in report, f"the page failed: {report}\nconsole:\n{browser.console()[-4000:]}"
+            pixels = srv.wait_pixels(name, 1.0)
+        except TimeoutError:
+            pytest.fail(f"no report {name!r} from the page within {REPORT_TIMEOUT_S:g} s; "
+                        f"report: {json.dumps(srv.reports.get(name))}\nconsole:\n{browser.console()[-4000:]}")
+    h, w = srv.static.job.shape
+    ch, cw = pixels.shape[:2]
+    # the renderer centres the page on the canvas (docs/viewer.md "Renderer": integer offset)
+    oy, ox = (ch - h) // 2, (cw - w) // 2
+    assert ch >= h and cw >= w, f"canvas {cw}×{ch} smaller than the page {w}×{h}"
+    return np.ascontiguousarray(pixels[oy:oy + h, ox:ox + w, :3])
+
+
+def python_pixels(srv: ViewServer, frame_png: Path, eye) -> np.ndarray:
+    """The Python renderer's 8-bit proof of the same static layers, frame and eye."""
+    static = srv.static
+    frame = cv2.imread(str(frame_png))
+    environment = environment_from_frame(frame, face_size=srv.scene()["face_size"])
+    encoded = render.finish(static, render.render_view(static, environment, eye))
+    return np.rint(np.clip(encoded, 0, 1) * 255).astype(np.uint8)
+
+
+def delta_e00(a_rgb8: np.ndarray, b_rgb8: np.ndarray) -> np.ndarray:
+    """CIEDE2000 between two sRGB-encoded 8-bit images (colour-science: sRGB decode, D65 Lab)."""
+    def lab(rgb8):
+        return colour.XYZ_to_Lab(colour.sRGB_to_XYZ(rgb8.astype(np.float64) / 255.0))
+    return colour.delta_E(lab(a_rgb8), lab(b_rgb8), method="CIE 2000")
+
+
+def metal_mask(srv: ViewServer) -> np.ndarray:
+    static = srv.static
+    h, w = static.job.shape
+    mask = np.zeros(h * w, bool)
+    mask[static.gloss.index] = True
+    return mask.reshape(h, w)
+
+
+def parity_figures(de: np.ndarray, mask: np.ndarray) -> dict:
+    return {"all": (float(de.mean()), float(np.percentile(de, 95))),
+            "metal": (float(de[mask].mean()), float(np.percentile(de[mask], 95)))}
+
+
+def assert_within_budget(figures: dict, what: str) -> None:
+    for region, (mean, p95) in figures.items():
+        assert mean <= PARITY_MEAN_DE00 and p95 <= PARITY_P95_DE00, (
+            f"{what}, {region} pixels: ΔE00 mean {mean:.3f} (≤ {PARITY_MEAN_DE00}), "
+            f"p95 {p95:.3f} (≤ {PARITY_P95_DE00})")
+
+
+class TestWebGLMatchesPythonRenderer:
+    def test_per_pixel_view_with_hue_clamp_matches_within_the_issue_budget(self, server, frame_png):
+        gpu = page_pixels(server, EYE_CENTRE, "parity")
+        ref = python_pixels(server, frame_png, EYE_CENTRE)
+        mask = metal_mask(server)
+        assert mask.mean() > 0.1, "the card must have metallic ink for this test to mean anything"
+        figures = parity_figures(delta_e00(gpu, ref), mask)
+        print(f"parity per-pixel/hue: {figures}")
+        assert_within_budget(figures, "per-pixel view, hue clamp")
+
+    def test_directional_view_with_clipping_matches_within_the_issue_budget(self, frame_png):
+        srv = _serve(frame_png, view_model="directional", clamp="clip")
+        try:
+            assert srv.scene()["view_model"] == "directional" and srv.scene()["clamp"] == "clip"
+            gpu = page_pixels(srv, EYE_MOVED, "parity-directional-clip")
+            ref = python_pixels(srv, frame_png, EYE_MOVED)
+            figures = parity_figures(delta_e00(gpu, ref), metal_mask(srv))
+        finally:
+            srv.stop()
+        print(f"parity directional/clip: {figures}")
+        assert_within_budget(figures, "directional view, clipping")
+
+    def test_gold_changes_with_the_eye_as_in_python_while_paper_stays_identical(self, server, frame_png):
+        mask = metal_mask(server)
+        gpu_a = page_pixels(server, EYE_CENTRE, "eye-centre")
+        gpu_b = page_pixels(server, EYE_MOVED, "eye-moved")
+        ref_a = python_pixels(server, frame_png, EYE_CENTRE)
+        ref_b = python_pixels(server, frame_png, EYE_MOVED)
+        gpu_change = delta_e00(gpu_a, gpu_b)
+        ref_change = delta_e00(ref_a, ref_b)
+        print(f"gold change between eyes: page {gpu_change[mask].mean():.2f}, python {ref_change[mask].mean():.2f}")
+        assert gpu_change[mask].mean() >= MIN_GOLD_CHANGE_DE00, (
+            f"gold changed by only ΔE00 {gpu_change[mask].mean():.2f} between the eyes")
+        assert abs(gpu_change[mask].mean() - ref_change[mask].mean()) <= CHANGE_AGREEMENT_DE00
+        changed_paper = np.any(gpu_a != gpu_b, axis=-1) & ~mask
+        assert not changed_paper.any(), (
+            f"{int(changed_paper.sum())} paper/process pixels changed with the eye, e.g. at "
+            f"{np.argwhere(changed_paper)[:5].tolist()}")
+        # …and the moved view is itself a faithful render, not just a different one
+        assert_within_budget(parity_figures(delta_e00(gpu_b, ref_b), mask), "moved eye")
+
+    def test_hdr_environment_with_highlights_over_white_matches_through_the_hue_clamp(self, bright_hdr):
+        srv = _serve(None, env=str(bright_hdr))  # no frame, no camera: the page shows the --env map
+        try:
+            assert srv.scene()["environment"] == "file"
+            gpu = page_pixels(srv, EYE_CENTRE, "parity-hdr", freeze=False)
+            static = srv.static
+            environment = load_environment(str(bright_hdr), face_size=srv.scene()["face_size"])
+            linear = render.render_view(static, environment, EYE_CENTRE)
+            ref = np.rint(np.clip(render.finish(static, linear), 0, 1) * 255).astype(np.uint8)
+            mask = metal_mask(srv)
+            over = linear.max(axis=-1)[mask] > 1
+            figures = parity_figures(delta_e00(gpu, ref), mask)
+        finally:
+            srv.stop()
+        print(f"parity HDR/hue: {figures}, gold over white: {over.mean():.3f}")
+        assert over.mean() > 0.5, "the scene must drive the gold over white for this test to mean anything"
+        assert_within_budget(figures, "HDR environment, hue clamp")
