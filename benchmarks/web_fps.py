@@ -63,6 +63,7 @@ PROFILE_PAGE = """<!doctype html><meta charset="utf-8"><title>inkproof renderer 
 <script type="module" src="/static/profile.js"></script>
 """
 PROFILE_SCRIPT = """import { createRenderer } from '/static/gl/renderer.js';
+import { FrameGrabber, cameraConstraints } from '/static/camera.js';
 const q = new URLSearchParams(location.search);
 const token = q.get('token');
 const get = async (url, kind) => {
@@ -79,10 +80,21 @@ try {
   canvas.width = cw; canvas.height = ch;
   const r = await createRenderer(canvas, scene, { fetchBinary: (u) => get(u), fetchText: (u) => get(u, 'text') });
   const video = document.getElementById('v');
-  video.srcObject = await navigator.mediaDevices.getUserMedia({ video: { width: 640, height: 480 } });
+  video.srcObject = await navigator.mediaDevices.getUserMedia(cameraConstraints(scene.camera));  // the page's camera mode
   await video.play();
   while (!(video.videoWidth > 0)) await new Promise((ok) => setTimeout(ok, 20));
-  r.setEnvironmentSource(video);
+  // as the page does: one CPU copy of each camera frame (FrameGrabber) is the cube's source
+  const grabber = new FrameGrabber(video);
+  const grabMs = [];
+  const onVideoFrame = () => {
+    const t0 = performance.now();
+    if (grabber.grab()) r.frameUpdated();
+    grabMs.push(performance.now() - t0);
+    video.requestVideoFrameCallback(onVideoFrame);
+  };
+  grabber.grab();
+  video.requestVideoFrameCallback(onVideoFrame);
+  r.setEnvironmentSource(grabber.canvas);
   const reps = Number(q.get('reps'));
   const eyes = (i) => [Math.sin(i / 7) * 150, Math.cos(i / 11) * 100, 450 + 50 * Math.sin(i / 5)];
   const gl = r.gl;
@@ -115,7 +127,7 @@ try {
     });
   }
   const live_fps = (stamps.length - 1) * 1000 / (stamps[stamps.length - 1] - stamps[0]);
-  await post({ name: 'passes', passes, forced_ms: forced, live_fps, live_frames: stamps.length,
+  await post({ name: 'passes', passes, forced_ms: forced, grab_ms: grabMs, live_fps, live_frames: stamps.length,
     live_cube_rebuilds: ran.environment, info: r.info, canvas: [cw, ch] });
 } catch (e) {
   await post({ name: 'passes', error: String(e && e.stack || e) });
@@ -160,6 +172,8 @@ def run_passes(job: Path, video: Path, canvas: tuple[int, int], reps: int, extra
     with tempfile.TemporaryDirectory(prefix="inkproof-web-fps-") as tmp:
         static = Path(tmp)
         shutil.copytree(DEFAULT_STATIC_DIR / "gl", static / "gl")
+        for name in ("camera.js", "api.js"):  # the page's camera mode (camera.js imports api.js)
+            shutil.copy(DEFAULT_STATIC_DIR / name, static / name)
         (static / "index.html").write_text(PROFILE_PAGE)
         (static / "profile.js").write_text(PROFILE_SCRIPT)
         srv = ViewServer.for_job(job, {}, webcam=True, static_dir=static).start()
@@ -183,6 +197,9 @@ def summarise_passes(report: dict) -> dict:
     for name in names:
         values = [p.get(name, 0.0) for p in report["passes"]]
         out[name] = {"median": round(percentile(values, 50), 2), "p95": round(percentile(values, 95), 2)}
+    if report.get("grab_ms"):  # the camera frame's one copy out of the GPU process (FrameGrabber)
+        grab = report["grab_ms"]
+        out["grab"] = {"median": round(percentile(grab, 50), 2), "p95": round(percentile(grab, 95), 2)}
     forced = report["forced_ms"]
     out["frame_forced"] = {"median": round(percentile(forced, 50), 2), "p95": round(percentile(forced, 95), 2)}
     return out
@@ -245,6 +262,7 @@ def main(argv=None) -> int:
         "canvas": list(canvas),
         "job": Path(args.job).name,
         "page_fps": round(page["fps"], 1) if page.get("fps") else None,
+        "capture": "×".join(map(str, page["capture"])) if page.get("capture") else None,
         "render_ms_p50": page.get("render_ms_p50"),
         "render_ms_p95": page.get("render_ms_p95"),
         "frames": page.get("frames"),
@@ -266,7 +284,8 @@ def main(argv=None) -> int:
         "page_wall_s": page.get("wall_s"),
         "quick": bool(args.quick),
     }
-    print(f"live viewer, {canvas[0]}×{canvas[1]} canvas, {summary['job']}, webcam = fake 640×480 face video")
+    print(f"live viewer, {canvas[0]}×{canvas[1]} canvas, {summary['job']}, webcam = fake 640×480 30 fps face video, "
+          f"opened as {summary.get('capture', '?')}")
     print(f"  page: {summary['page_fps']} fps (target {TARGET_FPS:g}), render() CPU ms p50 "
           f"{summary['render_ms_p50']}, p95 {summary['render_ms_p95']}, camera {summary['camera']}, "
           f"frames posted/answered {summary['frames_posted']}/{summary['frames_answered']}")

@@ -309,6 +309,32 @@ def ink_summary(inks: dict) -> dict[str, dict]:
     return out
 
 
+#: 4:3 camera modes webcams offer, smallest first.
+CAPTURE_WIDTHS = (320, 640, 1280)
+#: Frame pixels per cube texel, across, that the live cube is built from at least.
+CAPTURE_PX_PER_TEXEL = 4.0
+#: The camera rate asked for: the paper's prototype ran at 15 fps (Wucharz & Loviscach 2010, §5);
+#: the head tracker's filters take the real frame times, so any rate the camera gives works.
+CAPTURE_FPS = 15
+
+
+def capture_size(face_size: int) -> dict:
+    """The camera mode the page asks for when the live cube has ``face_size`` texels per face.
+
+    The front face is the frame's middle 3/4 across (docs/model.md §6.1), so a frame of width W gives
+    3W/4 / n frame pixels per texel; the smallest mode in ``CAPTURE_WIDTHS`` with at least
+    ``CAPTURE_PX_PER_TEXEL`` of them (the largest if none does). More pixels would be area-averaged
+    away: uploading a 640×480 frame to build 32² faces costs SwiftShader ~4× the 320×240 upload
+    (benchmarks/web_fps.py) for the same cube to within the box filter's edge weights.
+
+    >>> capture_size(32), capture_size(64)["capture_width"], capture_size(512)["capture_width"]
+    ({'capture_width': 320, 'capture_height': 240, 'capture_fps': 15}, 640, 1280)
+    """
+    need = CAPTURE_PX_PER_TEXEL * int(face_size) * 4.0 / 3.0
+    width = next((w for w in CAPTURE_WIDTHS if w >= need), CAPTURE_WIDTHS[-1])
+    return {"capture_width": width, "capture_height": width * 3 // 4, "capture_fps": CAPTURE_FPS}
+
+
 def scene(static, inks: dict, *, version: int, job_name: str, separations_on: dict[str, bool],
           environment: str, webcam: bool, frozen_frame: bool, default_eye_mm, ink_overrides: dict,
           camera: dict, light_grid: tuple[int, int]) -> dict:

@@ -56,8 +56,9 @@ MAX_REPORTS = 32
 MAX_PIXEL_REPORT_BYTES = 256 * 2 ** 20
 #: An idle keep-alive connection is closed after this many seconds (its thread then ends).
 CONNECTION_TIMEOUT_S = 30.0
-#: What the page asks the camera for (docs/viewer.md: small frames at camera rate are enough for
-#: the Haar tracker, which downscales to 320 px anyway, and for the 16×12 light grid).
+#: The frames the page posts (docs/viewer.md: small frames at camera rate are enough for the Haar
+#: tracker, which downscales to 320 px anyway, and for the 16×12 light grid). The camera mode the
+#: page opens follows the cube face size (layers.capture_size).
 CAMERA = {"frame_width": 320, "frame_height": 240, "fps": 15}
 
 CSP = ("default-src 'self'; img-src 'self' blob: data:; media-src 'self' blob: mediastream:; "
@@ -310,7 +311,9 @@ class ViewServer:
                             separations_on={n: n not in self._off for n in job.names},
                             environment=self.environment_name, webcam=self.webcam,
                             frozen_frame=self._frozen is not None, default_eye_mm=self.default_eye_mm,
-                            ink_overrides=self._overrides, camera=CAMERA, light_grid=(16, 12))
+                            ink_overrides=self._overrides,
+                            camera={**CAMERA, **L.capture_size(render.face_size_for(static.gloss))},
+                            light_grid=(16, 12))
             self._static, self._inks, self._scene = static, inks, scene
             self._layers = {k: (None if a is None else (a.tobytes(), a.shape)) for k, a in arrays.items()}
             if hasattr(self, "_light_tracker") and self._light_tracker.face_size != scene["face_size"]:

@@ -10,7 +10,7 @@
 
 import { createRenderer } from './gl/renderer.js';
 import * as api from './api.js';
-import { FramePoster, everyVideoFrame, jpegBase64, openCamera } from './camera.js';
+import { FrameGrabber, FramePoster, everyVideoFrame, jpegBase64, openCamera } from './camera.js';
 import { dispatchPointerAt, steerWithPointer } from './pointer.js';
 import { ID1_WIDTH_MM, clearCalibration, saveCalibration, screenScale } from './screen.js';
 import { readSwitches } from './switches.js';
@@ -41,6 +41,7 @@ const state = {
   frameLight: null,
   frozen: false,
   frozenFrame: null,         // ImageBitmap of the video frame the user froze
+  grabber: null,             // FrameGrabber: the one CPU copy of each camera frame
   viewModel: 'per-pixel',
   clamp: 'hue',
   fit: false,
@@ -128,7 +129,7 @@ async function startViewing() {
   const video = ui.$('camera-preview');
   let stream;
   try {
-    stream = await openCamera(video);
+    stream = await openCamera(video, scene.camera);
   } catch (failure) {
     await fallBack(failure.state ?? 'unavailable', `Camera unavailable (${failure.reason ?? failure.message ?? failure})`);
     return;
@@ -146,8 +147,12 @@ async function startViewing() {
     onAnswer: cameraAnswer,
     onError: (error) => ui.showError(`Head tracking: ${error.message}`),
   });
+  state.grabber = new FrameGrabber(video);
+  state.grabber.grab();  // the frame showing now: the cube's source from the first render on
   state.stopFrames = everyVideoFrame(video, (captureTime) => {
-    if (!state.frozen && state.camera === 'on') state.poster.post(video, captureTime);
+    if (state.frozen || state.camera !== 'on' || !state.grabber.grab()) return;
+    if (state.environment === 'webcam') state.renderer.frameUpdated();
+    state.poster.post(state.grabber.canvas, captureTime);
   });
   if (!sw.eye) {
     state.stopPointer?.();  // the head steers now
@@ -278,7 +283,7 @@ async function loadCube(value) {
 async function setEnvironment(value) {
   const r = state.renderer;
   if (value === 'webcam') {
-    r.setEnvironmentSource(state.frozen && state.frozenFrame ? state.frozenFrame : state.video);
+    r.setEnvironmentSource(state.frozen && state.frozenFrame ? state.frozenFrame : state.grabber.canvas);
     if (state.cameraLight) r.setLight(state.cameraLight);
   } else if (value === 'frame') {
     r.setEnvironmentSource(state.frameImage);
@@ -339,7 +344,7 @@ const handlers = {
   async freeze(on) {
     try {
       if (on && state.environment === 'webcam' && state.video) {
-        state.frozenFrame = await createImageBitmap(state.video);
+        state.frozenFrame = await createImageBitmap(state.grabber.canvas);
       }
       state.frozen = on;
       if (state.environment === 'webcam') await setEnvironment('webcam');
@@ -397,7 +402,7 @@ function proofRequest() {
   };
   if (state.environment === 'webcam' || state.environment === 'frame') {
     body.environment = 'webcam';
-    const still = state.environment === 'frame' ? state.frameImage : state.frozenFrame ?? state.video;
+    const still = state.environment === 'frame' ? state.frameImage : state.frozenFrame ?? state.grabber.canvas;
     body.frame = jpegBase64(still);
   } else {
     body.environment = state.environment;  // 'preset:NAME', 'file' or 'uploaded'
@@ -544,6 +549,7 @@ async function report(pixels, now) {
     eye_age_ms: t.eyeAgeMs,
     face_found: state.faceFound,
     camera: state.camera,
+    capture: state.camera === 'on' ? [ui.$('camera-preview').videoWidth, ui.$('camera-preview').videoHeight] : null,
     indicator: ui.cameraIndicatorText(),
     notice: ui.noticeText(),
     environment: state.environment,

@@ -6,9 +6,23 @@
 
 import { request } from './api.js';
 
-// The camera mode asked for: 640×480 is what nearly every webcam offers, and enough for the
-// environment map (the renderer's cube faces are 16–512 texels).
-export const CAMERA_CONSTRAINTS = { video: { width: 640, height: 480 }, audio: false };
+/**
+ * What to ask the camera for: the scene's capture mode (the server picks the smallest 4:3 mode that
+ * gives each cube texel ≥ 4×4 frame pixels, layers.capture_size, at the paper's 15 fps). `ideal`
+ * constraints: a camera without that mode gives its nearest; 'crop-and-scale' lets the browser
+ * scale a bigger mode down before the page uploads it (the upload is the live view's largest cost).
+ */
+export function cameraConstraints(camera) {
+  return {
+    video: {
+      width: { ideal: camera.capture_width ?? 640 },
+      height: { ideal: camera.capture_height ?? 480 },
+      frameRate: { ideal: camera.capture_fps ?? 15 },
+      resizeMode: 'crop-and-scale',
+    },
+    audio: false,
+  };
+}
 // Without requestVideoFrameCallback the frames are polled at the tracker's nominal rate.
 export const FALLBACK_POLL_MS = 1000 / 15;
 // JPEG quality of the posted frames: the Haar cascade and the light finder run on grey blocks,
@@ -34,13 +48,13 @@ export function cameraFailure(error) {
  * Open the webcam into `video`. Resolves to the MediaStream; rejects with {state, reason}
  * (cameraFailure) when there is no getUserMedia, no camera, or no permission.
  */
-export async function openCamera(video) {
+export async function openCamera(video, camera = {}) {
   if (!navigator.mediaDevices?.getUserMedia) {
     throw { state: 'unavailable', reason: 'this browser has no camera access (getUserMedia) here' };
   }
   let stream;
   try {
-    stream = await navigator.mediaDevices.getUserMedia(CAMERA_CONSTRAINTS);
+    stream = await navigator.mediaDevices.getUserMedia(cameraConstraints(camera));
   } catch (error) {
     throw cameraFailure(error);
   }
@@ -78,6 +92,36 @@ export function everyVideoFrame(video, onFrame) {
     if (!stopped && video.readyState >= HTMLMediaElement.HAVE_CURRENT_DATA) onFrame(performance.now());
   }, FALLBACK_POLL_MS);
   return () => { stopped = true; clearInterval(timer); };
+}
+
+/**
+ * One copy of each camera frame, shared by the renderer (the live cube's source) and the poster
+ * (head and light tracking): the video frame is converted (YUV → RGBA) once, by a GPU-side
+ * drawImage into an (accelerated) canvas; the renderer's texImage2D of that canvas and the
+ * poster's drawImage of it are then plain copies. Measured on SwiftShader (benchmarks/web_fps.py,
+ * 1024×768): texImage2D of the <video> itself ~30 ms per camera frame; of this canvas ~0.5–5 ms.
+ * (A willReadFrequently canvas, i.e. a CPU copy, was slower still: ~60 ms, it waits for the GPU.)
+ */
+export class FrameGrabber {
+  constructor(video) {
+    this.video = video;
+    this.canvas = document.createElement('canvas');
+    this.context = this.canvas.getContext('2d', { alpha: false, willReadFrequently: false });
+    this.frames = 0;
+  }
+
+  /** Copy the video's current frame; returns false before the video has one. */
+  grab() {
+    const { videoWidth: w, videoHeight: h } = this.video;
+    if (!(w > 0 && h > 0)) return false;
+    if (this.canvas.width !== w || this.canvas.height !== h) {
+      this.canvas.width = w;
+      this.canvas.height = h;
+    }
+    this.context.drawImage(this.video, 0, 0, w, h);
+    this.frames += 1;
+    return true;
+  }
 }
 
 /**

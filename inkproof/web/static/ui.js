@@ -35,10 +35,13 @@ export function showError(text) {
   node.hidden = !text;
 }
 
-/** The camera indicator: on while the camera stream runs. */
+/** The camera indicator: on while the camera stream runs. The preview of the camera image is
+ *  opt-in ("Show the camera image"): compositing a live <video> costs a CPU renderer (SwiftShader)
+ *  about a third of its frame rate (benchmarks/web_fps.py: 26 → 39 fps at 1024×768). */
 export function showCameraOn(on) {
   $('camera-indicator').hidden = !on;
-  $('camera-preview').hidden = !on;
+  $('preview-toggle').hidden = !on;
+  $('camera-preview').hidden = !(on && $('show-preview').checked);
 }
 
 /** What the indicator shows right now ('' when hidden): the reports carry it. */
@@ -185,6 +188,9 @@ export function bindControls(handlers) {
     e.target.value = '';
   });
   $('freeze').addEventListener('change', (e) => handlers.freeze(e.target.checked));
+  $('show-preview').addEventListener('change', (e) => {
+    $('camera-preview').hidden = !(e.target.checked && !$('camera-indicator').hidden);
+  });
   $('view-model').addEventListener('change', (e) => handlers.viewModel(e.target.value));
   $('clamp').addEventListener('change', (e) => handlers.clamp(e.target.value));
   $('save-proof').addEventListener('click', () => handlers.saveProof());

@@ -713,6 +713,12 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       if (isVideo(source)) watchVideo(source);
     },
 
+    /** The source canvas/bitmap given to setEnvironmentSource has a new frame: rebuild the cube
+     *  at the next render (a <video> source is watched by itself). */
+    frameUpdated() {
+      if (state.sourceKind === 'frame') state.frameDirty = true;
+    },
+
     setEnvironmentCube(buffer, faceSize) {
       const n = faceSize;
       if (n !== state.n0) {
