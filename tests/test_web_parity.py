@@ -212,3 +212,18 @@ class TestWebGLMatchesPythonRenderer:
         print(f"parity HDR/hue: {figures}, gold over white: {over.mean():.3f}")
         assert over.mean() > 0.5, "the scene must drive the gold over white for this test to mean anything"
         assert_within_budget(figures, "HDR environment, hue clamp")
+
+    def test_saved_proof_is_the_view_on_the_page(self, frame_png, tmp_path):
+        """"Save proof" writes the current view through the proof path (commands.render_to_file):
+        for the frozen frame and a fixed eye the PNG must be what the page shows, within the parity
+        budget — the same frame, the same light, the same eye, the same settings."""
+        srv = ViewServer.for_job(JOB, {}, frame_path=frame_png, webcam=False, out_dir=tmp_path).start()
+        try:
+            gpu = page_pixels(srv, EYE_MOVED, "parity-saved")  # the page posted the frozen frame
+            saved = Path(srv.save_proof({"eye_mm": list(EYE_MOVED), "environment": "webcam"})["path"])
+            figures = parity_figures(delta_e00(gpu, cv2.imread(str(saved))[..., ::-1]), metal_mask(srv))
+        finally:
+            srv.stop()
+        assert saved.parent == tmp_path and saved.suffix == ".png"
+        print(f"saved proof vs page: {figures}")
+        assert_within_budget(figures, "saved proof against the page")
