@@ -4,17 +4,28 @@
 
 Measured in this run, nothing copied:
 
-1. A4 at 300 dpi (2480 × 3508 px, CMYK + Gold, deflate strips): the streamed proof
-   (``inkproof.stream``) as a ratio to the bare LittleCMS transform of the same page (Pillow
+1. A4 at 300 dpi (2480 × 3508 px, CMYK + Gold on 9 % of the page, deflate strips): the streamed
+   proof (``inkproof.stream``) as a ratio to the bare LittleCMS transform of the same page (Pillow
    ImageCms CMYK → sRGB, 8 bit, through the same press profile, absolute colorimetric). The headline
    ``a4_proof_over_lcms`` is pixels in memory → output codes for both (the TIFF decode and the PNG
-   encode are the same for any proofer); the file-to-file time and the whole-page path
-   (``render.prepare`` → ``render_view`` → ``finish``) are reported beside it.
+   encode are the same for any proofer), each the best of several runs after an untimed one (the
+   LittleCMS transform and the proof's device link, kernels and caches built outside the timing).
+   Beside it: the spot-free pixels alone through the device link and through the exact fused kernel
+   (``clut.cmyk_to_display_codes`` precision "link" / "exact"), the file-to-file time (a fresh
+   process: imports, decode, PNG encode) and the whole-page path (``render.prepare`` →
+   ``render_view`` → ``finish``).
 2. B1 at 300 dpi (8350 × 11811 px ≈ 98.6 Mpx, CMYK + Gold), generated on disk strip by strip, then
    proofed in a subprocess: its peak RSS (VmHWM) — the full sheet, in ``--quick`` too.
-3. ``inkproof.batch.run_batch`` on 8 small jobs with 1 and with 2 workers.
+3. ``inkproof.batch.run_batch`` on the same 16 jobs (A5 pages at 300 dpi; A6 in ``--quick``) with
+   1 and with 2 workers, after an untimed one-job batch (it starts the forkserver and warms numba's
+   on-disk kernel cache for both timings); each worker still pays its own start (kernel loads,
+   per-process tables), as in a real ``inkproof batch``. The two alternate, best of 2 each (3 in
+   full mode): another process on the 2 cores slows the 2-worker run most.
 
-Writes ``results/jobs_throughput.csv`` (metric, value, unit) and prints one JSON object as its last line.
+Writes ``results/jobs_throughput.csv`` (metric, value, unit) and ``results/jobs_throughput.png``
+(the A4 timings against LittleCMS, the batch timings), and prints one JSON object as its last line,
+with the machine's load average before and after the run (``uptime``): 2 shared cores make every
+timing noisy.
 """
 
 from __future__ import annotations
@@ -38,41 +49,60 @@ A4_PX = (3508, 2480)          # H, W at 300 dpi (210 × 297 mm)
 B1_PX = (11811, 8350)         # 707 × 1000 mm at 300 dpi
 ROWS_PER_STRIP = 64
 INK_NAMES = "Cyan\0Magenta\0Yellow\0Black\0Gold\0"
+#: Jobs in the batch timing: enough that each worker's own start (≈ 0.65 s: numba kernel loads, the
+#: DFG table) is a small share of its work, as in a real batch (A5 pages; A6 in --quick).
+BATCH_JOBS = 16
+BATCH_JOBS_QUICK = 16
 
 
-def job_strips(h: int, w: int, *, seed: int = 0, rows: int = ROWS_PER_STRIP):
-    """Strips (rows × W × 5 uint8) of a synthetic job: CMYK ramps, photo-like noise, gold patches
-    (≈ 6 % of the page, a tint ramp and solids). Gold is stored Photoshop-style, 255 = no ink."""
-    rng = np.random.default_rng(seed)
+def job_strip(h: int, w: int, r0: int, *, seed: int = 0, rows: int = ROWS_PER_STRIP) -> np.ndarray:
+    """Rows r0 … r0 + rows (× W × 5 uint8) of a synthetic job: CMYK ramps, photo-like noise, gold
+    patches (≈ 9 % of the page: a solid band and a tint ramp). Gold is stored Photoshop-style, 255 =
+    no ink. Each strip has its own seeded generator, so strips can be made in any order."""
+    rng = np.random.default_rng([seed, r0])
     x = np.linspace(0.0, 1.0, w, dtype=np.float32)[None, :]
-    for r0 in range(0, h, rows):
-        r1 = min(h, r0 + rows)
-        y = (np.arange(r0, r1, dtype=np.float32)[:, None] / h)
-        noise = rng.random((r1 - r0, w), dtype=np.float32) * 0.15
-        strip = np.empty((r1 - r0, w, 5), np.uint8)
-        strip[..., 0] = np.clip(x * 255 + noise * 80, 0, 255)
-        strip[..., 1] = np.clip(y * 255 + noise * 60, 0, 255)
-        strip[..., 2] = np.clip((1 - x) * y * 255 + noise * 40, 0, 255)
-        strip[..., 3] = np.clip(((x + y) % 0.5) * 200 + noise * 50, 0, 255)
-        gold = np.full((r1 - r0, w), 255, np.uint8)
-        band = (y[:, 0] > 0.30) & (y[:, 0] < 0.36)               # solid gold band across the sheet
-        gold[band] = 0
-        logo = (y[:, 0] > 0.6) & (y[:, 0] < 0.63)                # tint ramp
-        gold[logo] = np.clip(255 - x[0] * 255, 0, 255).astype(np.uint8)
-        strip[..., 4] = gold
-        yield strip
+    r1 = min(h, r0 + rows)
+    y = (np.arange(r0, r1, dtype=np.float32)[:, None] / h)
+    noise = rng.random((r1 - r0, w), dtype=np.float32) * 0.15
+    strip = np.empty((r1 - r0, w, 5), np.uint8)
+    strip[..., 0] = np.clip(x * 255 + noise * 80, 0, 255)
+    strip[..., 1] = np.clip(y * 255 + noise * 60, 0, 255)
+    strip[..., 2] = np.clip((1 - x) * y * 255 + noise * 40, 0, 255)
+    strip[..., 3] = np.clip(((x + y) % 0.5) * 200 + noise * 50, 0, 255)
+    gold = np.full((r1 - r0, w), 255, np.uint8)
+    band = (y[:, 0] > 0.30) & (y[:, 0] < 0.36)               # solid gold band across the sheet
+    gold[band] = 0
+    logo = (y[:, 0] > 0.6) & (y[:, 0] < 0.63)                # tint ramp
+    gold[logo] = np.clip(255 - x[0] * 255, 0, 255).astype(np.uint8)
+    strip[..., 4] = gold
+    return strip
 
 
 def write_job(path: Path, h: int, w: int, *, seed: int = 0, level: int = 1) -> Path:
-    """A deflate-compressed, strip-organised 8-bit CMYK + Gold TIFF, written strip by strip."""
+    """A deflate-compressed, strip-organised 8-bit CMYK + Gold TIFF, written strip by strip; strips
+    are made and compressed a few ahead in a thread pool (numpy and zlib release the GIL)."""
+    import collections
+    import zlib
+    from concurrent.futures import ThreadPoolExecutor
+
     import tifffile
 
-    import zlib
+    def encode(r0: int) -> bytes:
+        return zlib.compress(job_strip(h, w, r0, seed=seed).tobytes(), level)
+
+    def encoded(pool, depth: int = 8):
+        pending: collections.deque = collections.deque()
+        for r0 in range(0, h, ROWS_PER_STRIP):
+            pending.append(pool.submit(encode, r0))
+            if len(pending) > depth:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
 
     # An iterator of bytes is written as already-encoded strips (one deflate stream per strip).
-    encoded = (zlib.compress(strip.tobytes(), level) for strip in job_strips(h, w, seed=seed))
-    with tifffile.TiffWriter(path, bigtiff=h * w * 5 > 3_500_000_000) as tif:
-        tif.write(encoded, shape=(h, w, 5), dtype=np.uint8, photometric="separated",
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool, \
+            tifffile.TiffWriter(path, bigtiff=h * w * 5 > 3_500_000_000) as tif:
+        tif.write(encoded(pool), shape=(h, w, 5), dtype=np.uint8, photometric="separated",
                   planarconfig="contig", extrasamples=[0], rowsperstrip=ROWS_PER_STRIP,
                   compression="adobe_deflate", resolution=(300.0, 300.0), resolutionunit="inch",
                   extratags=[(333, "s", 0, INK_NAMES, True)])
@@ -80,7 +110,8 @@ def write_job(path: Path, h: int, w: int, *, seed: int = 0, level: int = 1) -> P
 
 
 def lcms_seconds(path: Path, repeat: int) -> float:
-    """Best time of Pillow ImageCms CMYK → sRGB 8 bit (FOGRA39, absolute) on the page's CMYK."""
+    """Best time of Pillow ImageCms CMYK → sRGB 8 bit (FOGRA39, absolute) on the page's CMYK, after
+    one untimed run."""
     import tifffile
     from PIL import Image, ImageCms
 
@@ -91,17 +122,26 @@ def lcms_seconds(path: Path, repeat: int) -> float:
     im = Image.frombuffer("CMYK", (w, h), cmyk.tobytes(), "raw", "CMYK", 0, 1)
     t = ImageCms.buildTransform(icc.press_profile("FOGRA39").cms, icc.display_profile("sRGB").cms, "CMYK", "RGB",
                                 renderingIntent=ImageCms.Intent.ABSOLUTE_COLORIMETRIC)
+    return best_of(lambda: ImageCms.applyTransform(im, t), repeat)
+
+
+def best_of(run, repeat: int) -> float:
+    """Best wall time of ``run()`` over ``repeat`` runs, after one untimed run (builds and caches)."""
+    run()
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
-        ImageCms.applyTransform(im, t)
+        run()
         best = min(best, time.perf_counter() - t0)
     return best
 
 
-def stream_compute_seconds(path: Path, repeat: int) -> tuple[float, float]:
-    """Best (proof_band total, decode total) seconds over the page's bands, raw samples held in memory."""
+def stream_compute_seconds(path: Path, repeat: int) -> dict:
+    """The streamed proof with its raw samples held in memory: best proof_band total over the page's
+    bands, the decode time, and the spot-free pixels alone through the device link and the exact
+    fused kernel (seconds, pixel counts)."""
     from inkproof import render, stream
+    from inkproof.color import clut, icc
     from inkproof.gloss.environment import load_environment
     from inkproof.inks import InkLibrary
 
@@ -113,14 +153,26 @@ def stream_compute_seconds(path: Path, repeat: int) -> tuple[float, float]:
     t0 = time.perf_counter()
     bands = list(src.bands())
     decode = time.perf_counter() - t0
-    stream.proof_band(src, *bands[0], ctx)                      # warm caches (thresholds, kernels)
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
+
+    def proof():
         for r0, raw in bands:
             stream.proof_band(src, r0, raw, ctx)
-        best = min(best, time.perf_counter() - t0)
-    return best, decode
+
+    res = {"a4_proof_s": best_of(proof, repeat), "a4_decode_s": decode}
+    flat = np.concatenate([raw.reshape(-1, raw.shape[-1]) for _, raw in bands])
+    plain = ~src.spot_mask(flat)
+    out = np.empty((len(flat), 3), np.uint8)
+    kw = dict(channels=[c.sample for c in src.channels[:4]], maxval=src.maxval, intent=settings.intent,
+              display_from_xyz=icc.display_from_xyz_d50(settings.display), xyz_white=stream._lab_to_xyz_white(),
+              thresholds=stream.code_thresholds(settings.display, 8, settings.clamp), hue_clamp=True, select=plain,
+              out=out)
+    press = icc.press_profile(settings.press)
+    for precision in ("link", "exact"):
+        res[f"a4_plain_{precision}_s"] = best_of(
+            lambda: clut.cmyk_to_display_codes(flat, press, precision=precision, **kw), repeat)
+    res["a4_plain_mpx"] = int(plain.sum()) / 1e6
+    res["a4_spot_mpx"] = int((~plain).sum()) / 1e6
+    return res
 
 
 def whole_page_seconds(path: Path) -> float:
@@ -158,17 +210,55 @@ def proof_in_subprocess(job: Path, out: Path) -> dict:
     return {"seconds": float(dt), "peak_rss_bytes": int(hwm), "bands": int(bands), "metal": float(metal)}
 
 
-def batch_seconds(folder: Path, out: Path, workers: int) -> float:
+def batch_seconds(source: Path, out: Path, workers: int) -> float:
+    """Wall time of ``run_batch`` over ``source`` (a folder or one job) with ``workers``, all proofed."""
     from inkproof.batch import run_batch
     from inkproof.cli import PROOF_DEFAULTS
 
     opts = {**PROOF_DEFAULTS, "env": "studio"}
     t0 = time.perf_counter()
-    rows, failed = run_batch([str(folder)], str(out), opts, jobs=workers, force=True, suffix=".png")
+    rows, failed = run_batch([str(source)], str(out), opts, jobs=workers, force=True, suffix=".png")
     dt = time.perf_counter() - t0
     if failed:
         raise RuntimeError(f"batch failed: {[r.error for r in rows if r.status == 'error']}")
     return dt
+
+
+def chart(res: dict, path: Path) -> None:
+    """Bars: the A4 timings in units of the LittleCMS transform of the page, and the batch timings."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.8), dpi=120, gridspec_kw={"width_ratios": [2.2, 1]})
+    rows = [("LittleCMS CMYK → sRGB, 8 bit", "a4_lcms_s"),
+            ("spot-free pixels, device link", "a4_plain_link_s"),
+            ("spot-free pixels, exact kernel", "a4_plain_exact_s"),
+            ("streamed proof (default)", "a4_proof_s"),
+            ("whole-page path", "a4_whole_page_s"),
+            ("file to file (fresh process)", "a4_file_to_file_s")]
+    ratios = [res[k] / res["a4_lcms_s"] for _, k in rows]
+    ax.barh(range(len(rows)), ratios, color=["grey"] + ["C0"] * 2 + ["C1"] + ["C2"] * 2)
+    for i, (r, (_, k)) in enumerate(zip(ratios, rows)):
+        ax.text(r, i, f" {r:.2f}× ({res[k]:.2f} s)", va="center", fontsize=8)
+    ax.axvline(1.5, color="C3", lw=1, ls="--")
+    ax.set_yticks(range(len(rows)), [label for label, _ in rows], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xscale("log")
+    ax.set_xlim(0.1, 4 * max(ratios))
+    ax.set_xlabel("A4 300 dpi, time / LittleCMS time (dashed: 1.5×)", fontsize=9)
+    w = [res["batch_1_worker_s"], res["batch_2_workers_s"]]
+    bx.bar([0, 1], w, color=["C0", "C1"])
+    bx.set_xticks([0, 1], ["1 worker", "2 workers"])
+    bx.set_ylabel("seconds", fontsize=9)
+    bx.set_title(f'batch of {res["batch_jobs"]} × {res["batch_job_mpx"]:.1f} Mpx:\n'
+                 f'{res["batch_speedup_2_workers"]:.2f}× speed-up with 2 workers', fontsize=9)
+    fig.suptitle(f'inkproof jobs ({res["cpus"]} CPUs, load {res["load_avg_1min_before"]:.1f} → '
+                 f'{res["load_avg_1min_after"]:.1f}{", --quick" if res["quick"] else ""})', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
@@ -176,34 +266,50 @@ def main(argv=None) -> int:
     from rich.progress import Progress
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="one repetition per timing (< 2 min)")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, smaller batch jobs (< 2 min)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     ap.add_argument("--keep", default=None, help="folder for the generated jobs (default: a temp folder)")
     args = ap.parse_args(argv)
-    repeat = 1 if args.quick else 3
+    repeat = 5 if args.quick else 7
     console = Console(stderr=True)
-    res: dict = {"quick": args.quick, "cpus": os.cpu_count()}
+    t_start = time.perf_counter()
+    res: dict = {"quick": args.quick, "cpus": os.cpu_count(), "load_avg_1min_before": os.getloadavg()[0]}
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="inkproof-jobs-"))
     work.mkdir(parents=True, exist_ok=True)
     try:
+        stages: dict[str, float] = {}
+        mark = [time.perf_counter()]
+
+        def stage(name: str) -> None:
+            now = time.perf_counter()
+            stages[name] = round(now - mark[0], 2)
+            mark[0] = now
+
         with Progress(console=console, transient=False) as bar:
             task = bar.add_task("A4 job", total=7)
             a4 = write_job(work / "a4.tif", *A4_PX, seed=1)
+            stage("a4_write")
             bar.update(task, advance=1, description="A4: LittleCMS")
             res["a4_lcms_s"] = lcms_seconds(a4, repeat)
+            stage("a4_lcms")
             bar.update(task, advance=1, description="A4: streamed proof")
             from inkproof import stream  # noqa: F401  (imports numba kernels before timing)
-            res["a4_proof_s"], res["a4_decode_s"] = stream_compute_seconds(a4, repeat)
+            res.update(stream_compute_seconds(a4, repeat))
             res["a4_proof_over_lcms"] = res["a4_proof_s"] / res["a4_lcms_s"]
+            res["a4_plain_link_over_lcms"] = res["a4_plain_link_s"] / res["a4_lcms_s"]
+            res["a4_plain_exact_over_lcms"] = res["a4_plain_exact_s"] / res["a4_lcms_s"]
+            stage("a4_proof")
             bar.update(task, advance=1, description="A4: file to file")
             t = proof_in_subprocess(a4, work / "a4.png")
             res["a4_file_to_file_s"] = t["seconds"]
             res["a4_file_to_file_over_lcms"] = t["seconds"] / res["a4_lcms_s"]
             res["a4_whole_page_s"] = whole_page_seconds(a4)
             res["a4_whole_page_over_lcms"] = res["a4_whole_page_s"] / res["a4_lcms_s"]
+            stage("a4_file_and_whole_page")
             bar.update(task, advance=1, description="B1: writing the job")
             b1 = write_job(work / "b1.tif", *B1_PX, seed=2)
             res["b1_job_mb"] = b1.stat().st_size / 1e6
+            stage("b1_write")
             bar.update(task, advance=1, description="B1: proof (subprocess)")
             t = proof_in_subprocess(b1, work / "b1.tif.png")
             res["b1_proof_s"] = t["seconds"]
@@ -211,32 +317,45 @@ def main(argv=None) -> int:
             res["b1_bands"] = t["bands"]
             res["b1_metallic_fraction"] = t["metal"]
             (work / "b1.tif.png").unlink(missing_ok=True)
+            stage("b1_proof")
             bar.update(task, advance=1, description="batch: 1 and 2 workers")
             folder = work / "batch"
             folder.mkdir(exist_ok=True)
             size = (1240, 874) if args.quick else (1754, 1240)              # A6 / A5 at 300 dpi
-            for i in range(8):
+            n_jobs = BATCH_JOBS_QUICK if args.quick else BATCH_JOBS
+            for i in range(n_jobs):
                 write_job(folder / f"job{i}.tif", *size, seed=10 + i)
-            # run_batch gives each worker cores/workers compute threads itself; one untimed run first
-            # so both timings see numba's on-disk kernel cache warm
-            batch_seconds(folder, work / "batch-out-0", 2)
-            t1 = batch_seconds(folder, work / "batch-out-1", 1)
-            t2 = batch_seconds(folder, work / "batch-out-2", 2)
+            # run_batch gives each worker cores/workers numba threads itself. One untimed job first:
+            # it starts the forkserver (imports the pipeline once, for every later pool) and warms
+            # numba's on-disk kernel cache, so neither timing pays for them
+            batch_seconds(folder / "job0.tif", work / "batch-out-0", 1)
+            t1 = t2 = np.inf
+            for _ in range(2 if args.quick else 3):            # alternating, best of each
+                t1 = min(t1, batch_seconds(folder, work / "batch-out-1", 1))
+                t2 = min(t2, batch_seconds(folder, work / "batch-out-2", 2))
+            res["batch_jobs"], res["batch_job_mpx"] = n_jobs, size[0] * size[1] / 1e6
             res["batch_1_worker_s"], res["batch_2_workers_s"] = t1, t2
             res["batch_speedup_2_workers"] = t1 / t2
+            stage("batch")
+            res["stages_s"] = stages
             bar.update(task, advance=1, description="done")
     finally:
         if not args.keep:
             import shutil
             shutil.rmtree(work, ignore_errors=True)
 
+    res["load_avg_1min_after"] = os.getloadavg()[0]
+    res["wall_s"] = time.perf_counter() - t_start
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    units = {"_s": "s", "_gb": "GB", "_mb": "MB"}
+    chart(res, out / "jobs_throughput.png")
+    units = {"_s": "s", "_gb": "GB", "_mb": "MB", "_mpx": "Mpx"}
     with open(out / "jobs_throughput.csv", "w", newline="") as f:
         wr = csv.writer(f)
         wr.writerow(["metric", "value", "unit"])
         for k, v in res.items():
+            if isinstance(v, dict):
+                continue
             unit = next((u for s, u in units.items() if k.endswith(s)), "ratio" if "over" in k or "speedup" in k else "")
             wr.writerow([k, f"{v:.4g}" if isinstance(v, float) else v, unit])
     from rich.table import Table

@@ -179,8 +179,10 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
             else:
                 batch, pending, parallel = pending, [], jobs
             workers = min(parallel, len(batch))
-            with _worker_threads(max(1, (os.cpu_count() or 1) // workers)), \
-                    cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context()) as pool:
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            with _pool_environment(), \
+                    cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(),
+                                           initializer=_init_worker, initargs=(threads,)) as pool:
                 futures = {pool.submit(proof_file, f, str(out), opts, suffix, force, digest): f for f in batch}
                 broken: list[str] = []
                 for fut in cf.as_completed(futures):
@@ -201,6 +203,13 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
     return rows, failed
 
 
+#: What the forkserver imports once for every worker: the pipeline, and the modules a proof imports
+#: lazily (numba alone is 0.15 s). Importing starts no threads (numba's start at the first parallel
+#: kernel), so forking after it is safe.
+_PRELOAD = ("inkproof.batch", "inkproof.commands", "inkproof.render", "inkproof.io", "numba", "cv2",
+            "inkproof.tracking", "inkproof.gloss.kernel", "inkproof.gloss.dfg")
+
+
 def _context():
     """A forkserver that has imported the pipeline once (workers start in ~0.1 s instead of ~1.5 s
     re-importing NumPy, OpenCV, colour-science and numba each); spawn where there is no forkserver.
@@ -209,24 +218,23 @@ def _context():
         ctx = multiprocessing.get_context("forkserver")
     except ValueError:
         return multiprocessing.get_context("spawn")
-    ctx.set_forkserver_preload(["inkproof.batch", "inkproof.commands", "inkproof.render", "inkproof.io"])
+    ctx.set_forkserver_preload(list(_PRELOAD))
     return ctx
 
 
-class _worker_threads:
-    """Give each worker process cores / workers compute threads (numba, OpenBLAS, OpenCV read these
-    at import): with their default of one thread per core, two workers on two cores would each run
-    two threads and measure oversubscription, not scaling. The parent's environment is restored."""
+class _pool_environment:
+    """One thread each for OpenBLAS and OpenMP in the workers (the pipeline's BLAS calls are 3×3
+    products, not worth a thread pool; two workers each starting one per core would oversubscribe
+    the cores). The same values for every pool: a forkserver keeps the environment it was started
+    with, so a per-pool value would reach only the first pool's workers. The parent's environment
+    is restored."""
 
-    KEYS = ("NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
-
-    def __init__(self, threads: int):
-        self.threads = str(threads)
+    KEYS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
 
     def __enter__(self):
         self.saved = {k: os.environ.get(k) for k in self.KEYS}
         for k in self.KEYS:
-            os.environ[k] = self.threads
+            os.environ[k] = "1"
         return self
 
     def __exit__(self, *exc):
@@ -236,6 +244,24 @@ class _worker_threads:
             else:
                 os.environ[k] = v
         return False
+
+
+def _init_worker(threads: int) -> None:
+    """Pool initializer: this worker's numba kernels (and OpenCV's) run on ``threads`` threads (cores /
+    workers), so one worker uses every core and two workers on two cores measure scaling, not
+    oversubscription. The forkserver has imported numba (its thread count then is the cores, or
+    NUMBA_NUM_THREADS); where it has not (spawn), NUMBA_NUM_THREADS is set before the worker first
+    imports it."""
+    import sys
+
+    if "cv2" in sys.modules:
+        sys.modules["cv2"].setNumThreads(threads)
+    if "numba" in sys.modules:
+        import numba
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    else:
+        limit = os.environ.get("NUMBA_NUM_THREADS")
+        os.environ["NUMBA_NUM_THREADS"] = str(min(threads, int(limit)) if limit and limit.isdigit() else threads)
 
 
 def _write_summary(out: Path, rows: list[Row]) -> None:

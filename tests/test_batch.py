@@ -3,6 +3,7 @@
 import csv
 import io
 import json
+import os
 import shutil
 
 import pytest
@@ -66,3 +67,29 @@ def test_glob_inputs_and_no_match_is_a_usage_error(tmp_path, examples_dir):
     assert code == 0 and (tmp_path / "o" / "a.png").exists()
     code, _, err = run("batch", str(tmp_path / "*.pdf"), "-o", str(tmp_path / "o2"))
     assert code == 2 and "no file matches" in err
+
+
+def _worker_threads(_):
+    import os
+
+    import numba
+    return numba.get_num_threads(), os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 cores to tell 1 thread from 2")
+def test_each_pool_gets_cores_over_workers_threads_whatever_pool_came_first():
+    # a forkserver keeps the environment it started with: a thread count passed through it would
+    # reach only the first pool's workers (two workers first, then one worker with one thread)
+    import concurrent.futures as cf
+
+    from inkproof import batch
+
+    cores = os.cpu_count()
+    before = os.environ.get("OPENBLAS_NUM_THREADS")
+    for workers in (2, 1, 2):
+        threads = cores // workers
+        with batch._pool_environment(), cf.ProcessPoolExecutor(
+                workers, mp_context=batch._context(), initializer=batch._init_worker, initargs=(threads,)) as pool:
+            seen = set(pool.map(_worker_threads, range(workers)))
+        assert seen == {(threads, "1")}
+    assert os.environ.get("OPENBLAS_NUM_THREADS") == before

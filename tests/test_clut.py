@@ -512,6 +512,20 @@ class TestEngines:
         chunked = ClutTransform.for_profile(prof).cmyk_to_lab(cmyk, engine=engine, workers=3)
         np.testing.assert_array_equal(whole, chunked)
 
+    @pytest.mark.parametrize("convert", ["lab_to_xyz", "lab_to_display"])
+    def test_colour_conversions_give_a_pixel_the_same_bits_in_any_array_size(self, rng, convert):
+        # large arrays run in numba, small ones in numpy: a banded proof must equal the whole page
+        lab = rng.uniform([-5, -150, -150], [110, 150, 150], (3 * clut._COLOUR_KERNEL_MIN_PX, 3)).astype(np.float32)
+        lab[:1000] = rng.uniform([0, -3, -3], [9, 3, 3], (1000, 3))     # the linear branch near black
+        lab[7] = np.nan
+        m = icc.display_from_xyz_d50("sRGB")
+        f = clut.lab_to_xyz_d50 if convert == "lab_to_xyz" else (lambda x: clut.lab_to_display_linear(x, m))
+        small = np.concatenate([f(lab[i:i + 1000]) for i in range(0, len(lab), 1000)])
+        np.testing.assert_array_equal(f(lab), small)
+        np.testing.assert_array_equal(f(lab.reshape(3, -1, 3)).reshape(-1, 3), small)
+        if convert == "lab_to_display":   # and it is the float32 matrix product, to its rounding
+            np.testing.assert_allclose(small, clut.lab_to_xyz_d50(lab) @ m.T, rtol=1e-5, atol=1e-6)
+
     def test_transform_is_built_once_per_profile_digest(self):
         prof = icc.press_profile("FOGRA39")
         same_bytes = icc.press_profile_from_bytes(prof.data, "copy", Path("copy.icc"))

@@ -23,6 +23,11 @@ from inkproof.output import quantize, write_image
 #: rounding boundary. Measured: 1 pixel in 200 000 random CMYK values, by 1 code.
 FUSED_MAX_FRACTION = 1e-4
 FUSED_MAX_CODES = 1
+#: The streamed proof's default for spot-free pixels is the device link (docs/model.md §4.4): its
+#: 8-bit codes stay within clut.LINK_MAX_CODES_8BIT of the exact chain's; how many move depends on
+#: the content (≈ 0.5–1 % of these jobs' pixels), so only the bound is asserted here — its ΔE00
+#: tolerance is tests/test_device_link.py's.
+LINK_MAX_CODES = clut.LINK_MAX_CODES_8BIT
 EYE = (40.0, -25.0, 380.0)
 PROCESS_AND_GOLD = PROCESS_INKS + ("Gold",)
 
@@ -81,7 +86,10 @@ class TestStreamProof:
         r = stream.stream_proof(examples_dir / "card.tif", out, environment=_env, eye_mm=EYE,
                                 band_px=60_000, fused=fused)   # 52-row bands: 13 bands
         assert r.bands == 13 and r.settings == recorded
-        assert out.read_bytes() == ref.read_bytes()
+        if fused:   # the device link: within a code
+            assert np.abs(pixels(out).astype(int) - pixels(ref).astype(int)).max() <= LINK_MAX_CODES
+        else:
+            assert out.read_bytes() == ref.read_bytes()
 
     def test_generated_job_many_bands_and_planar(self, tmp_path):
         job = make_job(tmp_path / "job.tif")
@@ -94,7 +102,7 @@ class TestStreamProof:
             got = pixels(out)
             diff = np.abs(got.astype(int) - ref.astype(int)).max(-1)
             if fused:
-                assert diff.max() <= FUSED_MAX_CODES and (diff > 0).mean() <= FUSED_MAX_FRACTION
+                assert diff.max() <= LINK_MAX_CODES
             else:
                 assert diff.max() == 0
 
@@ -176,7 +184,7 @@ class TestFusedCodes:
             samples, press, channels=[0, 1, 2, 3], maxval=255.0, intent="absolute",
             display_from_xyz=icc.display_from_xyz_d50("sRGB"), xyz_white=stream._lab_to_xyz_white(),
             thresholds=stream.code_thresholds("sRGB", 8), hue_clamp=True,
-            select=np.ones(len(samples), bool), out=out)
+            select=np.ones(len(samples), bool), out=out, precision="exact")
         cmyk = samples.astype(np.float32) * np.float32(1 / 255)
         rgb = icc.lab_to_display(icc.cmyk_to_lab(cmyk, press), "sRGB")
         ref = quantize(icc.transfer_encode(clamp_highlights(rgb), "sRGB"), 8)
@@ -293,7 +301,7 @@ class TestStreamProofPdf:
         stream.stream_proof(gold_pdf, fused, environment=_env, eye_mm=PDF_EYE, dpi=PDF_DPI, pdf_engine=engine,
                             band_px=PDF_BAND_PX)
         diff = np.abs(pixels(fused).astype(int) - pixels(ref).astype(int)).max(-1)
-        assert diff.max() <= FUSED_MAX_CODES and (diff > 0).mean() <= FUSED_MAX_FRACTION
+        assert diff.max() <= LINK_MAX_CODES
 
     def test_press_intent_uses_the_output_intent_profile(self, tmp_path, gold_pdf):
         settings = render.RenderSettings(press="intent")
@@ -333,7 +341,7 @@ class TestCommandLine:
             assert ("bands" in out.getvalue()) == (mode == "always")
         a, b = np.asarray(Image.open(whole)).astype(int), np.asarray(Image.open(banded)).astype(int)
         diff = np.abs(a - b).max(-1)
-        assert diff.max() <= FUSED_MAX_CODES and (diff > 0).mean() <= FUSED_MAX_FRACTION
+        assert diff.max() <= LINK_MAX_CODES
         settings = read_settings(banded)
         assert settings.pop("streamed") is True and settings == read_settings(whole)
 

@@ -55,6 +55,11 @@ Speed: the curves-CLUT-curves core runs in one fused numba kernel when numba is 
 chunks in a thread pool: numpy releases the GIL). Both give the same numbers to float32 rounding
 (tests/test_clut.py). Input is processed in chunks (``CHUNK_PX``, ``CHUNK_PX_NUMPY``), so memory
 stays bounded for any page size: beyond the output, ≈ 50 MB per numpy worker and nothing for numba.
+
+The spot-free pixels of a streamed proof go from the job's integer samples straight to display code
+values (``cmyk_to_display_codes``): by default through a device link, the whole chain sampled once
+on a 25⁴ grid and interpolated (``device_link``; ΔE00 to the exact chain 0.02 mean, ≤ 0.35 tested;
+docs/model.md §4.4), or per pixel (``precision="exact"``).
 """
 
 from __future__ import annotations
@@ -467,6 +472,8 @@ def _kernel(x, a_tab, a_len, clut, grid, strides, b_tab, b_len, mode, pcs_scale,
     n_blocks = (n + _NUMBA_BLOCK - 1) // _NUMBA_BLOCK
     for blk in _prange(n_blocks):
         fr = np.empty(8, np.float32)   # fractions in the CLUT cell (n_in ≤ 8, checked by the caller)
+        w = np.empty(256, np.float32)  # corner weights and offsets (2^n_in)
+        off = np.empty(256, np.int64)
         v = np.empty(3, np.float32)    # CLUT output, then B curves' output
         f = np.empty(3, np.float32)    # CIELAB f(X/Xn), f(Y/Yn), f(Z/Zn)
         xyz = np.empty(3, np.float32)
@@ -491,19 +498,29 @@ def _kernel(x, a_tab, a_len, clut, grid, strides, b_tab, b_len, mode, pcs_scale,
             if nan:
                 out[p, 0] = out[p, 1] = out[p, 2] = np.nan
                 continue
+            # corner c — its bits, most significant first, pick the lower (0) or upper (1) node of
+            # inputs 0, 1, … — has weight ((g0 · g1) · g2) · …, g_k = 1 − fr[k] or fr[k]: built input
+            # by input as in _fused_kernel, the same products summed in the same corner order, so
+            # the two kernels give the same bits
+            w[0] = one - fr[0]
+            w[1] = fr[0]
+            off[0] = base
+            off[1] = base + strides[0]
+            count = 2
+            for k in range(1, n_in):
+                for j in range(count - 1, -1, -1):
+                    wj = w[j]
+                    oj = off[j]
+                    w[2 * j + 1] = wj * fr[k]
+                    w[2 * j] = wj * (one - fr[k])
+                    off[2 * j + 1] = oj + strides[k]
+                    off[2 * j] = oj
+                count *= 2
             acc0 = acc1 = acc2 = zero
             for c in range(n_corner):
-                w = one
-                off = base
-                for k in range(n_in):
-                    if (c >> (n_in - 1 - k)) & 1:
-                        w *= fr[k]
-                        off += strides[k]
-                    else:
-                        w *= one - fr[k]
-                acc0 += w * clut[off, 0]
-                acc1 += w * clut[off, 1]
-                acc2 += w * clut[off, 2]
+                acc0 += w[c] * clut[off[c], 0]
+                acc1 += w[c] * clut[off[c], 1]
+                acc2 += w[c] * clut[off[c], 2]
             if mode == 0:
                 out[p, 0], out[p, 1], out[p, 2] = acc0, acc1, acc2
                 continue
@@ -586,8 +603,13 @@ def _pcs_to_lab_relative(lut: Lut, pcs_is_lab: bool, v: np.ndarray) -> np.ndarra
 
 def lab_to_xyz_d50(lab_d50: np.ndarray) -> np.ndarray:
     """CIELAB D50 → XYZ D50 (Y white = 1), float32, CIE 15:2004 with the ICC D50 white.
-    Domain: L* any (0–100 meaningful); Range: XYZ, unbounded. Same formulae as icc.lab_to_xyz."""
+    Domain: L* any (0–100 meaningful); Range: XYZ, unbounded. Same formulae as icc.lab_to_xyz.
+    Large arrays run in a numba kernel (the same float32 operations in the same order, so the same
+    bits: tests/test_clut.py)."""
     lab = np.asarray(lab_d50, np.float32)
+    kernel = _colour_kernel_for(lab)
+    if kernel is not None:
+        return _run_colour_kernel(kernel, lab, 0, None)
     fy = (lab[..., 0] + np.float32(16.0)) / np.float32(116.0)
     fx = fy + lab[..., 1] / np.float32(500.0)
     fz = fy - lab[..., 2] / np.float32(200.0)
@@ -598,7 +620,9 @@ def lab_to_xyz_d50(lab_d50: np.ndarray) -> np.ndarray:
 
 
 def xyz_d50_to_lab(xyz_d50: np.ndarray) -> np.ndarray:
-    """XYZ D50 (Y white = 1) → CIELAB D50, float32 (CIE 15:2004, ICC D50 white)."""
+    """XYZ D50 (Y white = 1) → CIELAB D50, float32 (CIE 15:2004, ICC D50 white). numpy only: numba's
+    cube root differs from numpy's in the last bit, and a pixel's result must not depend on the size
+    of the array it is converted in (the banded proof equals the whole-page one)."""
     r = np.asarray(xyz_d50, np.float32) / XYZ_D50.astype(np.float32)
     f = np.where(r > np.float32(_EPS), np.cbrt(r), (np.float32(_KAPPA) * r + np.float32(16.0)) / np.float32(116.0))
     lab = np.empty_like(f)
@@ -606,6 +630,75 @@ def xyz_d50_to_lab(xyz_d50: np.ndarray) -> np.ndarray:
     lab[..., 1] = np.float32(500.0) * (f[..., 0] - f[..., 1])
     lab[..., 2] = np.float32(200.0) * (f[..., 1] - f[..., 2])
     return lab
+
+
+def lab_to_display_linear(lab_d50: np.ndarray, display_from_xyz: np.ndarray) -> np.ndarray:
+    """CIELAB D50 (..., 3) → display linear RGB (..., 3) float32, unbounded: ``lab_to_xyz_d50`` then the
+    3×3 ``display_from_xyz`` (XYZ D50 → display linear), the product summed left to right in float32,
+    (m₀·X + m₁·Y) + m₂·Z. Large arrays in one numba pass with the same operations, so the result of a
+    pixel does not depend on the size of the array (not BLAS, whose rounding depends on it)."""
+    lab = np.asarray(lab_d50, np.float32)
+    m = np.ascontiguousarray(display_from_xyz, np.float32)
+    kernel = _colour_kernel_for(lab)
+    if kernel is not None:
+        return _run_colour_kernel(kernel, lab, 2, m)
+    xyz = lab_to_xyz_d50(lab)
+    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    return np.stack([(m[o, 0] * x + m[o, 1] * y) + m[o, 2] * z for o in range(3)], axis=-1)
+
+
+#: Smallest array (pixels) the colour conversions hand to numba: below it numpy's few passes cost
+#: less than a parallel launch.
+_COLOUR_KERNEL_MIN_PX = 1 << 15
+
+
+def _colour_kernel_for(values: np.ndarray):
+    if values.ndim == 0 or values.shape[-1] != 3 or values.size < 3 * _COLOUR_KERNEL_MIN_PX:
+        return None
+    return _colour_kernel_compiled()
+
+
+def _run_colour_kernel(kernel, values: np.ndarray, mode: int, m: np.ndarray | None) -> np.ndarray:
+    flat = np.ascontiguousarray(values.reshape(-1, 3))
+    out = np.empty_like(flat)
+    kernel(flat, mode, np.eye(3, dtype=np.float32) if m is None else m, out)
+    return out.reshape(values.shape)
+
+
+def _colour_kernel_compiled():
+    have_numba = _numba_kernel() is not None  # takes _NUMBA_LOCK itself (and rebinds _prange)
+    with _NUMBA_LOCK:
+        if "colour" not in _NUMBA_STATE:
+            if not have_numba:
+                _NUMBA_STATE["colour"] = None
+            else:
+                import numba
+                _NUMBA_STATE["colour"] = numba.njit(parallel=True, cache=True)(_colour_kernel)
+        return _NUMBA_STATE["colour"]
+
+
+def _colour_kernel(src, mode, m, out):
+    """Per pixel: mode 0 CIELAB → XYZ (lab_to_xyz_d50), 2 CIELAB → XYZ → m · XYZ summed left to right
+    (lab_to_display_linear); the numpy functions' float32 operations in their order, so the same bits."""
+    n = src.shape[0]
+    n_blocks = (n + _NUMBA_BLOCK - 1) // _NUMBA_BLOCK
+    for blk in _prange(n_blocks):
+        f = np.empty(3, np.float32)
+        for p in range(blk * _NUMBA_BLOCK, min(n, (blk + 1) * _NUMBA_BLOCK)):
+            fy = (src[p, 0] + np.float32(16.0)) / np.float32(116.0)
+            f[0] = fy + src[p, 1] / np.float32(500.0)
+            f[1] = fy
+            f[2] = fy - src[p, 2] / np.float32(200.0)
+            for o in range(3):
+                fo = f[o]
+                cube = fo * fo * fo
+                t = cube if cube > _F32_EPS else (np.float32(116.0) * fo - np.float32(16.0)) / _F32_KAPPA
+                f[o] = t * _F32_WHITE[o]
+            if mode == 0:
+                out[p, 0], out[p, 1], out[p, 2] = f[0], f[1], f[2]
+            else:
+                for o in range(3):
+                    out[p, o] = (m[o, 0] * f[0] + m[o, 1] * f[1]) + m[o, 2] * f[2]
 
 
 def _lab_abs_from_lab_rel(lab: np.ndarray, xyz_matrix: np.ndarray) -> np.ndarray:
@@ -877,6 +970,23 @@ class ClutTransform:
         _numba_kernel()(np.ascontiguousarray(x), a[0], a[1], lut.clut, np.array(lut.grid, np.int64), lut.strides,
                         b[0], b[1], mode, np.float32(lut.pcs_scale), xyz_matrix is not None, m, out)
 
+    def _lab_from_curve_output(self, lut: Lut, u: np.ndarray, xyz_matrix: np.ndarray | None) -> np.ndarray:
+        """CIELAB D50 (n, 3) float32 of the A curves' output ``u`` (n, n_in) in [0, 1]: ``_evaluate``
+        from the CLUT on (multilinear; the numba kernel with identity A curves where it can)."""
+        u = np.ascontiguousarray(u, np.float32)
+        out = np.empty((u.shape[0], 3), np.float32)
+        identity = _pack_tables([Curve("identity")] * len(lut.grid))
+        use_numba = _numba_kernel() is not None and len(lut.grid) <= 8
+        if use_numba and lut.m_curves is None and lut.packed_b is not None:
+            self._run_kernel(lut, u, 1 if self.pcs == "Lab" else 2, xyz_matrix, identity, out)
+            return out
+        if use_numba:
+            self._run_kernel(lut, u, 0, None, identity, out)
+        else:
+            out = _clut_multilinear(lut, u)
+        lab = _pcs_to_lab_relative(lut, self.pcs == "Lab", _after_clut(lut, out))
+        return lab if xyz_matrix is None else _lab_abs_from_lab_rel(lab, xyz_matrix)
+
 
 _CACHE: dict[str, ClutTransform] = {}
 _CACHE_LOCK = threading.Lock()
@@ -921,16 +1031,19 @@ def float_cmyk_to_lab(cmyk: np.ndarray, profile, *, intent: Intent = "absolute",
 # Fused CMYK → display code values (the spot-free pixels of a streamed proof)
 #
 # For a pixel without spot ink the proof is  codes = quantize(encode(clamp(M · XYZ(Lab(cmyk)))))
-# (docs/model.md §4.1, §4.3, §9). This kernel runs that chain per pixel from the job file's integer
-# samples to output code values, with the arithmetic of the float path so that the codes are the
-# same: coverage v·(1/max) in float32 (io.tiff._coverage), the CLUT exactly as ``_kernel`` (the
-# corner weights are built as the same left-to-right products, so bit-identical), CIELAB → XYZ in
-# float64 as colour-science's Lab_to_XYZ (icc.lab_to_xyz) and rounded to float32, the display
-# matrix in float32, and encode + quantize as a search in ``thresholds``: for each channel the
-# smallest float32 linear value of each code, found with the numpy functions themselves
-# (inkproof.stream.code_thresholds). Pixels whose largest channel exceeds 1 need the hue clamp
-# (``hue_clamp``): the kernel leaves them to the float path (``done`` False). Requires the fully
-# tabulated kernel case (table A curves, no M/matrix stage) and numba; else ``None`` is returned.
+# (docs/model.md §4.1, §4.3, §9). ``precision="exact"``: this kernel runs that chain per pixel from
+# the job file's integer samples to output code values, with the arithmetic of the float path so
+# that the codes are the same: coverage v·(1/max) in float32 (io.tiff._coverage), the CLUT exactly as
+# ``_kernel`` (the corner weights are built as the same left-to-right products, so bit-identical),
+# CIELAB → XYZ in float64 with colour-science's Lab_to_XYZ formula, rounded to float32 (the float
+# path's lab_to_xyz_d50 works in float32: a code moves on ≈ 1 pixel in 10⁴), the display matrix in
+# float32, and encode + quantize as a search in ``thresholds``: for each channel the smallest float32
+# linear value of each code, found with the numpy functions themselves
+# (inkproof.stream.code_thresholds), looked up from a count per cell of [0, 1] (``_code_search``).
+# Pixels whose largest channel exceeds 1 need the hue clamp (``hue_clamp``): the kernel leaves them
+# to the float path (``done`` False). Requires the fully tabulated kernel case (table A curves, no
+# M/matrix stage) and numba; else ``None`` is returned. ``precision="link"`` (the default): the
+# same chain sampled once on a grid and interpolated (the device link, below).
 
 _FUSED_STATE: dict = {}
 
@@ -948,11 +1061,11 @@ def _fused_kernel_compiled():
 
 
 def _fused_kernel(samples, channels, inv_max, select, a_tab, a_len, clut, grid, strides, b_tab, b_len, mode,
-                  pcs_scale, absolute, m, xyz_n, display_from_xyz, thresholds, hue_clamp, out, done):
+                  pcs_scale, absolute, m, xyz_n, display_from_xyz, thresholds, code_start, hue_clamp, out, done):
     one, zero = np.float32(1.0), np.float32(0.0)
     n = samples.shape[0]
     n_in = 4
-    n_thr = thresholds.shape[1]
+    n_cells = code_start.shape[1]
     diagonal = (m[0, 1] == 0 and m[0, 2] == 0 and m[1, 0] == 0 and m[1, 2] == 0
                 and m[2, 0] == 0 and m[2, 1] == 0)
     s3 = np.empty(3, np.float32)
@@ -1077,21 +1190,49 @@ def _fused_kernel(samples, channels, inv_max, select, a_tab, a_len, clut, grid, 
                 continue
             for o in range(3):
                 x = max(rgb[o], zero)         # clamp_highlights: negative → 0
-                lo_i, hi_i = 0, n_thr        # code = number of thresholds ≤ x
-                while lo_i < hi_i:
-                    mid = (lo_i + hi_i) // 2
-                    if thresholds[o, mid] <= x:
-                        lo_i = mid + 1
-                    else:
-                        hi_i = mid
-                out[p, o] = lo_i
+                # code = number of thresholds ≤ x: start from the count below x's cell, step up
+                cell = n_cells - 1 if x >= one else np.int64(x * np.float32(n_cells))
+                code = code_start[o, cell]
+                code += np.int64(thresholds[o, code] <= x)    # branch-free: ≤ 1 boundary per cell at 8 bits
+                while thresholds[o, code] <= x:               # the last column is +inf
+                    code += 1
+                out[p, o] = code
             done[p] = True
+
+
+def _code_search(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The kernels' code search tables for ``thresholds`` (3, n): the thresholds with one +inf column
+    appended (so a step up never reads past the end), and ``start`` (3, cells) int64: per channel, how
+    many thresholds lie below every x of each of ``cells`` equal cells of [0, 1] (x in cell i ⇔
+    int(x · cells) = i). A code is then start plus a step up for each further threshold ≤ x: 16 cells
+    per code (at most 2^16), so an sRGB cell holds ≤ 1 code boundary at 8 bits, and a few at 16 bits
+    or for a pure-gamma display's foot. Cached per array (the stream's thresholds are cached too)."""
+    hit = _CODE_STARTS.get(id(thresholds))
+    if hit is not None and hit[0] is thresholds:
+        return hit[1]
+    thr = np.ascontiguousarray(thresholds, np.float32)
+    cells = min(16 * (thr.shape[1] + 1), 1 << 16)
+    # every x that int(x·cells) puts in cell i is ≥ (i/cells)(1 − 1e-6) (float32 rounding of x·cells)
+    low = np.arange(cells, dtype=np.float64) / cells * (1.0 - 1e-6)
+    start = np.stack([np.searchsorted(thr[o].astype(np.float64), low, side="right") for o in range(3)])
+    padded = np.concatenate([thr, np.full((3, 1), np.inf, np.float32)], axis=1)
+    _CODE_STARTS[id(thresholds)] = (thresholds, (np.ascontiguousarray(padded), start.astype(np.int64)))
+    while len(_CODE_STARTS) > 16:
+        _CODE_STARTS.pop(next(iter(_CODE_STARTS)))
+    return _CODE_STARTS[id(thresholds)][1]
+
+
+_CODE_STARTS: dict = {}
+_NO_THRESHOLDS = np.full((3, 1), np.inf, np.float32)
+DisplayPrecision = Literal["link", "exact"]
+_DISPLAY_PRECISIONS = ("link", "exact")
 
 
 def cmyk_to_display_codes(samples: np.ndarray, profile, *, channels, maxval: float, intent: Intent,
                           display_from_xyz: np.ndarray, xyz_white: np.ndarray, thresholds: np.ndarray,
-                          hue_clamp: bool, select: np.ndarray, out: np.ndarray) -> np.ndarray | None:
-    """Integer CMYK samples → display code values in one fused numba kernel (see the block comment).
+                          hue_clamp: bool, select: np.ndarray, out: np.ndarray,
+                          precision: DisplayPrecision = "link") -> np.ndarray | None:
+    """Integer CMYK samples → display code values, the spot-free pixels of a proof (block comments).
 
     | argument | domain |
     |---|---|
@@ -1101,9 +1242,21 @@ def cmyk_to_display_codes(samples: np.ndarray, profile, *, channels, maxval: flo
     | xyz_white | (3,) float64 white of colour-science's Lab_to_XYZ (``icc.XY_D50_ICC`` as XYZ) |
     | thresholds | (3, 2^bits − 1) float32: code k ⇔ thresholds[k − 1] ≤ linear < thresholds[k] |
     | select, out | (N,) bool pixels to do; (N, 3) uint8/uint16 written where done |
+    | precision | "link" (default) or "exact" |
+
+    ``precision``: "link" interpolates in the cached ``device_link`` (ΔE00 to the exact chain ≤
+    ``LINK_DE00_MAX``, docs/model.md §4.4); "exact" runs the whole chain per pixel (fused kernel).
 
     Returns ``done`` (N,) bool — False where a pixel needs the hue clamp — or None when this profile
-    or machine cannot use the kernel (no numba, analytic curves, M/matrix stage, not 4 inputs)."""
+    or machine cannot use the kernel (no numba; for "exact" also analytic curves, an M/matrix stage,
+    not 4 inputs)."""
+    _check_option("precision", precision, _DISPLAY_PRECISIONS)
+    if precision == "link":
+        if _link_kernel_compiled() is None:
+            return None
+        link = device_link(profile, intent=intent, display_from_xyz=display_from_xyz, xyz_white=xyz_white)
+        return link.codes(samples, channels=channels, maxval=maxval, thresholds=thresholds,
+                          hue_clamp=hue_clamp, select=select, out=out)
     kernel = _fused_kernel_compiled()
     t = ClutTransform.for_profile(profile)
     lut = t.lut(intent)
@@ -1117,6 +1270,296 @@ def cmyk_to_display_codes(samples: np.ndarray, profile, *, channels, maxval: flo
            np.ascontiguousarray(select), a[0], a[1], lut.clut, np.array(lut.grid, np.int64), lut.strides,
            b[0], b[1], 1 if t.pcs == "Lab" else 2, np.float32(lut.pcs_scale), intent == "absolute",
            np.ascontiguousarray(m), np.asarray(xyz_white, np.float64),
-           np.ascontiguousarray(display_from_xyz, np.float32), np.ascontiguousarray(thresholds, np.float32),
-           bool(hue_clamp), out, done)
+           np.ascontiguousarray(display_from_xyz, np.float32), *_code_search(thresholds), bool(hue_clamp), out, done)
     return done
+
+
+# ----------------------------------------------------------------------------------------------
+# Device link: the spot-free chain sampled once on a 4-D grid, interpolated per pixel
+#
+# LittleCMS is fast at 8 bits because it does not run a transform's stages per pixel: it samples the
+# whole pipeline once on a grid (its optimised device link) and interpolates in that. This is the same
+# idea, built from the exact float path. The grid lives in u = A(cmyk), the space after the profile's
+# own input curves, where the profile's CLUT of g nodes per axis is uniform; it has (g − 1)·m + 1 nodes
+# per axis, so every CLUT node plane is a link node plane and the kinks of the piecewise-multilinear
+# table lie on cell walls, never inside a cell. Each node holds the display-linear RGB of the exact
+# chain, rgb_linear = display_from_xyz · XYZ(Lab(u)) (the fused kernel's arithmetic: CLUT, B curves,
+# PCS decode, intent, CIELAB → XYZ in float64 with ``xyz_white``, the matrix in float32).
+#
+# Per pixel: the A curve and the cell position of each sample value come from a table (the exact
+# float32 arithmetic, once per sample value), then the node values are interpolated — tetrahedral
+# (8 nodes: Kuhn's tetrahedra in C, M, Y on the two K slices, linear in K; LittleCMS's Eval4Inputs
+# slices on its first input, C, instead) or multilinear (16 nodes) — and clamp, encode and quantize
+# are the exact kernel's (``thresholds``), as is the hand-over of hue-clamped pixels. Linear RGB is
+# interpolated because, measured against encoded, cube-root and square-root RGB, it has the smallest
+# worst case: the clamp at 0 (out-of-gamut colours) and the encode curve's steep foot are applied after
+# the interpolation, exactly, instead of being interpolated across. Accuracy and speed per grid:
+# benchmarks/color_accuracy.py; the bound: ``LINK_DE00_MAX``, tests/test_device_link.py.
+
+#: Nodes per axis the link aims for: (g − 1)·m + 1 with the largest m that stays within it (at least
+#: the CLUT's own g). FOGRA39 and FOGRA29 have g = 9, so 25 = 3·8 + 1: the accuracy-for-time edge
+#: measured in benchmarks/color_accuracy.py — 17⁴ is no faster on a page (1.2× on random CMYK) and
+#: has twice the error; 33⁴ halves the error again, but its 14 MB table falls out of cache on
+#: incoherent CMYK (0.3–0.6× the speed on random values) and takes 4× as long to build (0.13 s).
+LINK_NODES = 25
+#: Tetrahedral: 8 nodes against multilinear's 16, 1.5× the speed for 1.2× the error.
+LINK_INTERPOLATION: Interpolation = "tetrahedral"
+#: The link's tolerance: ΔE00 between the colour shown for the link's and for the exact chain's
+#: display-linear RGB (clamped and encoded, before quantisation), on a dense random CMYK set and on
+#: the example job (tests/test_device_link.py). Measured with the defaults on 400 000 random 8-bit
+#: CMYK values, FOGRA39 → sRGB: mean 0.028, max 0.185 (relative intent 0.029, 0.193; FOGRA29 0.014,
+#: 0.074; docs/model.md §4.4); the bounds leave about twice the mean and 1.8× the maximum. For scale:
+#: the 8-bit output's own quantisation is 0.23 mean, and the exact path's error against the measured
+#: patches 0.15 mean, 0.59 max.
+LINK_DE00_MEAN = 0.06
+LINK_DE00_MAX = 0.35
+#: 8-bit output codes of the link differ from the exact chain's by at most this (measured: 1, on
+#: ≈ 11 % of random CMYK values and ≈ 0.5 % of a real job's pixels: where the small error crosses a
+#: rounding boundary).
+LINK_MAX_CODES_8BIT = 1
+
+_LINKS: dict = {}
+_LINK_LOCK = threading.Lock()
+_LINK_CACHE_SIZE = 8
+
+
+def _link_axis(g: int, nodes: int) -> int:
+    """Link nodes on an axis whose CLUT has ``g`` nodes: (g − 1)·m + 1, m the largest with ≤ ``nodes``."""
+    return (g - 1) * max(1, (nodes - 1) // (g - 1)) + 1
+
+
+@dataclass(frozen=True, eq=False)
+class DeviceLink:
+    """A press profile's spot-free chain CMYK → display linear RGB sampled on a 4-D grid.
+
+    ``grid`` nodes per axis (C, M, Y, K) in u = A(cmyk); ``rgb_linear`` the node values, float32,
+    flat (node·3 + channel), C slowest and K fastest. Build with ``device_link`` (cached).
+    """
+
+    grid: tuple[int, ...]
+    interpolation: str
+    rgb_linear: np.ndarray
+    a_curves: tuple[Curve, ...]
+    provenance: dict
+    _inputs: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def steps(self) -> np.ndarray:
+        """Offsets in ``rgb_linear`` of one node step along C, M, Y, K."""
+        steps = np.ones(4, np.int64) * 3
+        for k in range(2, -1, -1):
+            steps[k] = steps[k + 1] * self.grid[k + 1]
+        return steps
+
+    def input_tables(self, maxval: float, entries: int) -> tuple[np.ndarray, np.ndarray]:
+        """(offset, fraction), each (4, entries): for every sample value v, the link cell's first node
+        (offset in ``rgb_linear``) and the position in it along each axis, from the coverage
+        v · (1/maxval) clipped to [0, 1] and the A curve in float32, as the exact kernel computes them."""
+        key = (float(maxval), int(entries))
+        hit = self._inputs.get(key)
+        if hit is None:
+            t = np.arange(entries, dtype=np.float32) * np.float32(1.0 / maxval)
+            off = np.empty((4, entries), np.int64)
+            frac = np.empty((4, entries), np.float32)
+            for k, (curve, g, step) in enumerate(zip(self.a_curves, self.grid, self.steps)):
+                pos = curve(np.clip(t, 0.0, 1.0)) * np.float32(g - 1)
+                i = np.minimum(pos.astype(np.int64), g - 2)
+                frac[k] = pos - i.astype(np.float32)
+                off[k] = i * step
+            hit = self._inputs[key] = (off, frac)
+        return hit
+
+    def _run(self, samples, channels, maxval, thresholds, hue_clamp, select, out, rgb_out):
+        samples = np.ascontiguousarray(samples)
+        if samples.dtype not in (np.uint8, np.uint16):
+            raise TypeError(f"samples must be uint8 or uint16 (a job file's integers), got {samples.dtype}")
+        entries = int(np.iinfo(samples.dtype).max) + 1
+        off, frac = self.input_tables(maxval, entries)
+        n = samples.shape[0]
+        done = np.zeros(n, bool)
+        if thresholds is None:
+            thresholds = _NO_THRESHOLDS
+        kernel = _link_kernel_compiled()
+        if kernel is None:
+            raise DeviceError("the device link runs in numba (pip install numba)")
+        kernel(samples, np.asarray(channels, np.int64), off, frac, self.rgb_linear, self.steps,
+                                self.interpolation == "tetrahedral", np.ascontiguousarray(select),
+                                *_code_search(thresholds), bool(hue_clamp), out, rgb_out, done)
+        return done
+
+    def codes(self, samples: np.ndarray, *, channels, maxval: float, thresholds: np.ndarray, hue_clamp: bool,
+              select: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Display code values of the ``select``ed pixels written into ``out``; returns ``done`` (as
+        ``cmyk_to_display_codes``: False where the hue clamp is needed, or not selected)."""
+        return self._run(samples, channels, maxval, thresholds, hue_clamp, select, out,
+                         np.empty((0, 3), np.float32))
+
+    def display_linear(self, samples: np.ndarray, *, channels, maxval: float) -> np.ndarray:
+        """(N, 3) float32 display-linear RGB interpolated for integer samples (N, S), unbounded."""
+        samples = np.ascontiguousarray(samples)
+        rgb = np.empty((samples.shape[0], 3), np.float32)
+        self._run(samples, channels, maxval, None, False, np.ones(samples.shape[0], bool),
+                  np.empty((0, 3), np.uint8), rgb)
+        return rgb
+
+
+def device_link(profile, *, intent: Intent, display_from_xyz: np.ndarray, xyz_white: np.ndarray,
+                nodes: int = LINK_NODES, interpolation: Interpolation = LINK_INTERPOLATION) -> DeviceLink:
+    """The device link of ``profile`` (an ``icc.Profile``) for ``intent`` (ICC absolute method) to the
+    display given by ``display_from_xyz`` (3×3 XYZ D50 → display linear) and ``xyz_white`` (as
+    ``cmyk_to_display_codes``): built once per (profile digest, intent, display, nodes,
+    interpolation) and kept in memory (the last 8). ``nodes``: per axis, see ``LINK_NODES``.
+    Evaluating it needs numba (a dependency; ``cmyk_to_display_codes`` returns None without it).
+
+    >>> from inkproof.color import icc
+    >>> link = device_link(icc.press_profile("FOGRA39"), intent="absolute", xyz_white=XYZ_D50,
+    ...                    display_from_xyz=icc.display_from_xyz_d50("sRGB"))
+    >>> link.grid
+    (25, 25, 25, 25)
+    >>> paper = link.display_linear(np.zeros((1, 4), np.uint8), channels=[0, 1, 2, 3], maxval=255.0)
+    >>> [round(float(v), 3) for v in paper[0]]          # unprinted FOGRA39 paper, sRGB linear
+    [0.865, 0.877, 0.909]
+    """
+    _check_option("intent", intent, _INTENTS)
+    _check_option("interpolation", interpolation, _INTERPOLATORS)
+    m = np.ascontiguousarray(display_from_xyz, np.float32)
+    white = np.asarray(xyz_white, np.float64)
+    key = (profile.digest, intent, m.tobytes(), white.tobytes(), int(nodes), interpolation)
+    with _LINK_LOCK:
+        hit = _LINKS.get(key)
+        if hit is not None:
+            return hit
+        t = ClutTransform.for_profile(profile)
+        lut = t.lut(intent)
+        if len(lut.grid) != 4:
+            raise ValueError(f"a device link needs a 4-input AToB table, {lut.tag} has {len(lut.grid)}")
+        grid = tuple(_link_axis(g, int(nodes)) for g in lut.grid)
+        axes = [np.arange(g, dtype=np.float32) / np.float32(g - 1) for g in grid]
+        u = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4)
+        xyz_matrix = t.xyz_abs_from_xyz_rel("icc").astype(np.float32) if intent == "absolute" else None
+        lab = t._lab_from_curve_output(lut, u, xyz_matrix)
+        rgb = _display_linear_from_lab(lab, m, white)
+        link = DeviceLink(grid, interpolation, np.ascontiguousarray(rgb.reshape(-1)), lut.a_curves,
+                          {"grid": list(grid), "interpolation": interpolation, "space": "display linear",
+                           "built_from": "float32 AToB evaluation (inkproof.color.clut)"})
+        _LINKS[key] = link
+        while len(_LINKS) > _LINK_CACHE_SIZE:
+            _LINKS.pop(next(iter(_LINKS)))
+        return link
+
+
+def _display_linear_from_lab(lab_d50: np.ndarray, display_from_xyz: np.ndarray, xyz_white: np.ndarray) -> np.ndarray:
+    """CIELAB D50 (N, 3) → display linear (N, 3) float32 with the fused kernel's arithmetic: XYZ in
+    float64 as colour-science's Lab_to_XYZ (white ``xyz_white``), rounded to float32, then the matrix
+    in float32 summed left to right."""
+    lab = lab_d50.astype(np.float64)
+    fy = (lab[:, 0] + 16.0) / 116.0
+    f = np.stack([lab[:, 1] / 500.0 + fy, fy, fy - lab[:, 2] / 200.0], 1)
+    xyz = np.where(f > 24.0 / 116.0, xyz_white * (f * f * f), xyz_white * (f - 16.0 / 116.0) * (108.0 / 841.0))
+    x = xyz.astype(np.float32)
+    m = display_from_xyz
+    return np.stack([(m[o, 0] * x[:, 0] + m[o, 1] * x[:, 1]) + m[o, 2] * x[:, 2] for o in range(3)], 1)
+
+
+def _link_kernel_compiled():
+    have_numba = _numba_kernel() is not None  # takes _NUMBA_LOCK itself (and rebinds _prange)
+    with _NUMBA_LOCK:
+        if "link" not in _FUSED_STATE:
+            if not have_numba:
+                _FUSED_STATE["link"] = None
+            else:
+                import numba
+                _FUSED_STATE["link"] = numba.njit(parallel=True, cache=True)(_link_kernel)
+        return _FUSED_STATE["link"]
+
+
+def _link_kernel(samples, channels, in_off, in_frac, table, steps, tetra, select, thresholds, code_start,
+                 hue_clamp, out, rgb_out, done):
+    """Per selected pixel: cell and fractions from the input tables, interpolation of ``table``
+    (tetrahedral in C, M, Y on two K slices, or multilinear), then — if ``out`` has a row per pixel —
+    the exact kernel's clamp + code search; if ``rgb_out`` has a row per pixel, the interpolated
+    linear RGB is written there too."""
+    one, zero = np.float32(1.0), np.float32(0.0)
+    n = samples.shape[0]
+    n_cells = code_start.shape[1]
+    want_codes = out.shape[0] == n
+    want_rgb = rgb_out.shape[0] == n
+    sc, sm, sy, sk = steps[0], steps[1], steps[2], steps[3]
+    ch0, ch1, ch2, ch3 = channels[0], channels[1], channels[2], channels[3]
+    n_blocks = (n + _NUMBA_BLOCK - 1) // _NUMBA_BLOCK
+    for blk in _prange(n_blocks):
+        rgb = np.empty(3, np.float32)
+        for p in range(blk * _NUMBA_BLOCK, min(n, (blk + 1) * _NUMBA_BLOCK)):
+            if not select[p]:
+                continue
+            vc, vm, vy, vk = samples[p, ch0], samples[p, ch1], samples[p, ch2], samples[p, ch3]
+            b = in_off[0, vc] + in_off[1, vm] + in_off[2, vy] + in_off[3, vk]
+            fc, fm, fy, fk = in_frac[0, vc], in_frac[1, vm], in_frac[2, vy], in_frac[3, vk]
+            if tetra:
+                # Kuhn's tetrahedron of the C, M, Y cell: walk from the low corner along the axes in
+                # order of decreasing fraction (w1 ≥ w2 ≥ w3), d1, d2, d3 the corners passed
+                if fc >= fm:
+                    if fm >= fy:
+                        d1, d2, w1, w2, w3 = sc, sc + sm, fc, fm, fy
+                    elif fc >= fy:
+                        d1, d2, w1, w2, w3 = sc, sc + sy, fc, fy, fm
+                    else:
+                        d1, d2, w1, w2, w3 = sy, sy + sc, fy, fc, fm
+                else:
+                    if fc >= fy:
+                        d1, d2, w1, w2, w3 = sm, sm + sc, fm, fc, fy
+                    elif fm >= fy:
+                        d1, d2, w1, w2, w3 = sm, sm + sy, fm, fy, fc
+                    else:
+                        d1, d2, w1, w2, w3 = sy, sy + sm, fy, fm, fc
+                d3 = sc + sm + sy
+                for o in range(3):
+                    q = b + o
+                    c0, c1, c2, c3 = table[q], table[q + d1], table[q + d2], table[q + d3]
+                    lo = c0 + w1 * (c1 - c0) + w2 * (c2 - c1) + w3 * (c3 - c2)
+                    q += sk
+                    c0, c1, c2, c3 = table[q], table[q + d1], table[q + d2], table[q + d3]
+                    hi = c0 + w1 * (c1 - c0) + w2 * (c2 - c1) + w3 * (c3 - c2)
+                    rgb[o] = lo + fk * (hi - lo)
+            else:
+                for o in range(3):
+                    q = b + o
+                    # linear in K at the 8 corners of the C, M, Y cell, then in Y, M, C
+                    x000 = table[q] + fk * (table[q + sk] - table[q])
+                    q1 = q + sy
+                    x001 = table[q1] + fk * (table[q1 + sk] - table[q1])
+                    q1 = q + sm
+                    x010 = table[q1] + fk * (table[q1 + sk] - table[q1])
+                    q1 = q + sm + sy
+                    x011 = table[q1] + fk * (table[q1 + sk] - table[q1])
+                    q1 = q + sc
+                    x100 = table[q1] + fk * (table[q1 + sk] - table[q1])
+                    q1 = q + sc + sy
+                    x101 = table[q1] + fk * (table[q1 + sk] - table[q1])
+                    q1 = q + sc + sm
+                    x110 = table[q1] + fk * (table[q1 + sk] - table[q1])
+                    q1 = q + sc + sm + sy
+                    x111 = table[q1] + fk * (table[q1 + sk] - table[q1])
+                    y00 = x000 + fy * (x001 - x000)
+                    y01 = x010 + fy * (x011 - x010)
+                    y10 = x100 + fy * (x101 - x100)
+                    y11 = x110 + fy * (x111 - x110)
+                    z0 = y00 + fm * (y01 - y00)
+                    z1 = y10 + fm * (y11 - y10)
+                    rgb[o] = z0 + fc * (z1 - z0)
+            if want_rgb:
+                rgb_out[p, 0], rgb_out[p, 1], rgb_out[p, 2] = rgb[0], rgb[1], rgb[2]
+            if not want_codes:
+                done[p] = True
+                continue
+            if hue_clamp and max(rgb[0], max(rgb[1], rgb[2])) > one:
+                continue
+            for o in range(3):
+                x = max(rgb[o], zero)         # clamp_highlights: negative → 0
+                cell = n_cells - 1 if x >= one else np.int64(x * np.float32(n_cells))
+                code = code_start[o, cell]
+                code += np.int64(thresholds[o, code] <= x)    # branch-free: ≤ 1 boundary per cell at 8 bits
+                while thresholds[o, code] <= x:               # the last column is +inf
+                    code += 1
+                out[p, o] = code
+            done[p] = True

@@ -237,9 +237,10 @@ def display_from_xyz_d50(display: str) -> np.ndarray:
 def lab_to_display(lab_d50: np.ndarray, display: str = "sRGB") -> np.ndarray:
     """CIELAB D50 → display linear RGB, float32 (..., 3), unbounded (out-of-gamut values < 0 or > 1
     are kept). The display white (1, 1, 1) is the PCS D50 white, so an absolute-colorimetric Lab of
-    paper shows the paper's own tint and lightness."""
-    xyz = lab_to_xyz(lab_d50)
-    return xyz @ display_from_xyz_d50(display).T
+    paper shows the paper's own tint and lightness. (``clut.lab_to_display_linear``: one numba pass
+    for large arrays.)"""
+    from inkproof.color.clut import lab_to_display_linear
+    return lab_to_display_linear(lab_d50, display_from_xyz_d50(display))
 
 
 def transfer_encode(rgb_linear: np.ndarray, display: str = "sRGB") -> np.ndarray:
