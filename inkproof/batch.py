@@ -118,11 +118,7 @@ def proof_file(path: str, out_dir: str, opts: dict, suffix: str, force: bool, li
                 job = read_pdf(p, pages=[page], dpi=float(opts.get("dpi") or 300),
                                engine=opts.get("pdf_engine") or "mupdf", box=opts.get("box") or "trim",
                                timeout=float(opts.get("gs_timeout") or 300))[0]
-            settings = render.RenderSettings(press=str(opts["press"]), intent=opts["intent"],
-                                             display=opts["display"], clamp=opts["clamp"],
-                                             view_model=opts["view_model"],
-                                             ink_files=tuple(str(f) for f in opts["inks"] or ()))
-            static = render.prepare(job, settings)
+            static = render.prepare(job, commands._render_settings(opts))
             setup = commands.view_setup(opts, face_size=render.face_size_for(static.gloss))
             commands.render_to_file(static, setup, target, bits=int(opts["bits"]),
                                     extra={"batch_key": key, "page": page})

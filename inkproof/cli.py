@@ -34,7 +34,7 @@ PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
     "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
     "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
-    "gs_timeout": 300.0,
+    "gs_timeout": 300.0, "precision": "link",
 }
 
 
@@ -108,6 +108,9 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     j.add_argument("--gs-timeout", type=float, default=S, metavar="SECONDS", help="time limit of one Ghostscript run (300)")
     o = p.add_argument_group("output")
     o.add_argument("--bits", type=int, choices=[8, 16], default=S)
+    o.add_argument("--precision", choices=["link", "exact"], default=S,
+                   help="spot-free pixels of a banded proof: link (default; a 25^4 device link, "
+                        "dE00 <= 0.18 to the exact chain) or exact (the float chain per pixel)")
     o.add_argument("--stream", choices=["auto", "always", "never"], default=S,
                    help="proof a TIFF or PDF page band by band in bounded memory: auto (from 32 Mpx), always, never")
     o.add_argument("--sweep", type=_sweep_count, default=S, metavar="N",

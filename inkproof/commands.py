@@ -166,6 +166,7 @@ def _render_settings(opts: dict):
     from inkproof import render
     return render.RenderSettings(press=str(opts["press"]), intent=opts["intent"], display=opts["display"],
                                  clamp=opts["clamp"], view_model=opts["view_model"],
+                                 precision=opts["precision"],
                                  ink_files=tuple(str(p) for p in opts["inks"] or ()))
 
 

@@ -38,6 +38,10 @@ class RenderSettings:
     view_model: ViewModel = "per-pixel"
     gloss_method: str = "split-sum"  # shading.SPECULAR_METHODS: split-sum (default), paper-mip, …
     ink_files: tuple[str, ...] = ()
+    #: Spot-free pixels of a banded proof: "link" (the cached CMYK → display device link,
+    #: clut.device_link, ΔE00 ≤ 0.18 to the exact chain) or "exact" (the float chain per pixel).
+    #: The whole-page path always evaluates the exact chain.
+    precision: Literal["link", "exact"] = "link"
 
 
 @dataclass(frozen=True)
@@ -131,6 +135,7 @@ def prepare(job: Job, settings: RenderSettings = RenderSettings(), *, library: I
         "clamp": settings.clamp,
         "view_model": settings.view_model,
         "gloss_method": settings.gloss_method,
+        "precision": "exact",  # this whole-page chain; a banded proof records its settings.precision
         "dpi": list(job.dpi),
     }
     return StaticLayers(job, settings, lab, rgb, gloss, positions, normals, provenance, packed)

@@ -482,7 +482,7 @@ def _fused_plain(source: BandSource, flat: np.ndarray, plain: np.ndarray, ctx: _
         flat, press, channels=[c.sample for c in source.channels[:4]], maxval=source.maxval, intent=s.intent,
         display_from_xyz=icc.display_from_xyz_d50(s.display), xyz_white=_lab_to_xyz_white(),
         thresholds=code_thresholds(s.display, ctx.bits, s.clamp), hue_clamp=s.clamp == "hue",
-        select=plain, out=out)
+        select=plain, out=out, precision=s.precision)
     return np.zeros(flat.shape[0], bool) if done is None else done
 
 
@@ -622,7 +622,8 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     provenance = render.prepare(probe, settings, library=library).provenance
     recorded = dict(provenance)
     recorded.update({"environment": env.source, "cube_face_px": env.face_size, "eye_mm": list(eye),
-                     "eye_source": eye_source, "bits": bits})
+                     "eye_source": eye_source, "bits": bits,
+                     "precision": settings.precision if fused else "exact"})
     recorded.update(extra or {})
     spec = _spec(oiio, w, h, bits, icc_data, recorded, FORMATS[path.suffix.lower()], source.dpi)
     metal = [0]

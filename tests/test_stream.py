@@ -85,6 +85,7 @@ class TestStreamProof:
         out = tmp_path / "stream.png"
         r = stream.stream_proof(examples_dir / "card.tif", out, environment=_env, eye_mm=EYE,
                                 band_px=60_000, fused=fused)   # 52-row bands: 13 bands
+        assert r.settings.pop("precision") == ("link" if fused else "exact") and recorded.pop("precision") == "exact"
         assert r.bands == 13 and r.settings == recorded
         if fused:   # the device link: within a code
             assert np.abs(pixels(out).astype(int) - pixels(ref).astype(int)).max() <= LINK_MAX_CODES
@@ -342,8 +343,34 @@ class TestCommandLine:
         a, b = np.asarray(Image.open(whole)).astype(int), np.asarray(Image.open(banded)).astype(int)
         diff = np.abs(a - b).max(-1)
         assert diff.max() <= LINK_MAX_CODES
-        settings = read_settings(banded)
-        assert settings.pop("streamed") is True and settings == read_settings(whole)
+        settings, whole_settings = read_settings(banded), read_settings(whole)
+        assert settings.pop("precision") == "link" and whole_settings.pop("precision") == "exact"
+        assert settings.pop("streamed") is True and settings == whole_settings
+
+    def test_precision_exact_takes_the_float_chain_and_says_so(self, tmp_path, gold_pdf):
+        """``--precision exact``: the banded proof's spot-free pixels skip the device link, so it
+        matches the whole-page proof to the fused kernel's own rounding (FUSED_MAX_FRACTION of the
+        pixels by one code). Each output records the chain its spot-free pixels took."""
+        import io
+
+        from PIL import Image
+
+        from inkproof.cli import main
+        from inkproof.output import read_settings
+
+        common = [str(gold_pdf), "--env", "studio", "--dpi", "100"]
+        runs = {"whole": ["--stream", "never"], "link": ["--stream", "always"],
+                "exact": ["--stream", "always", "--precision", "exact"]}
+        pixels, settings = {}, {}
+        for name, extra in runs.items():
+            target = tmp_path / f"{name}.png"
+            out, err = io.StringIO(), io.StringIO()
+            assert main(["proof", *common, *extra, "-o", str(target)], stdout=out, stderr=err) == 0, err
+            pixels[name] = np.asarray(Image.open(target)).astype(int)
+            settings[name] = read_settings(target)
+        moved = np.abs(pixels["exact"] - pixels["whole"]).max(-1)
+        assert moved.max() <= 1 and (moved > 0).mean() <= FUSED_MAX_FRACTION
+        assert [settings[n]["precision"] for n in runs] == ["exact", "link", "exact"]
 
     def test_auto_decides_from_the_page_size_before_drawing(self, tmp_path, gold_pdf):
         """``--stream auto`` streams a PDF page from ``STREAM_MIN_PX`` on, the threshold TIFFs use, measured
