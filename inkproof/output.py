@@ -44,6 +44,12 @@ def check_writable(path: str | Path, formats=FORMATS) -> Path:
     return path
 
 
+#: zlib level of PNG proofs (1 = fastest; OpenImageIO's default is 6) and the libpng row filter
+#: set (16 = PNG_FILTER_SUB alone, as OpenImageIO passes it to png_set_filter).
+PNG_COMPRESSION_LEVEL = 1
+PNG_FILTER = 16
+
+
 def image_spec(oiio, w: int, h: int, bits: int, icc_profile: bytes, settings: dict, kind: str, dpi):
     """The OpenImageIO spec of a proof: RGB 8/16 bit, the display ICC profile, the settings as JSON
     (PNG text chunk or TIFF ImageDescription), dpi. Shared by whole-page and banded writers."""
@@ -54,6 +60,11 @@ def image_spec(oiio, w: int, h: int, bits: int, icc_profile: bytes, settings: di
     spec.attribute("Software", f"inkproof {settings.get('inkproof', '')}".strip())
     if kind == "png":
         spec.attribute(SETTINGS_KEY, text)
+        # zlib level 1 with one fixed row filter instead of OpenImageIO's level 6 and adaptive
+        # filtering: an A4 300 dpi proof encodes 2.4× faster (1.30 → 0.54 s, measured here) for a
+        # 6 % larger file; at B1 the encode was most of the proof's time (benchmarks/jobs_throughput).
+        spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
+        spec.attribute("png:filter", PNG_FILTER)
     else:
         spec.attribute("ImageDescription", text)
         spec.attribute("compression", "zip")
