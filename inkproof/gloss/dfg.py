@@ -59,14 +59,23 @@ _MIN_ROUGHNESS = 0.045
 _MIN_N_DOT_V = 1e-4
 
 
+@functools.lru_cache(maxsize=8)
+def _gauss_legendre_unit(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [0, 1], read-only. Cached: ``leggauss`` solves an
+    eigenproblem (LAPACK) each call — 64 calls per DFG table cost up to ~2 s with threaded BLAS."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = (x + 1) / 2, w / 2
+    x.flags.writeable = w.flags.writeable = False
+    return x, w
+
+
 def _dfg_integral(NoV: np.ndarray, roughness: float, nodes_u: int, nodes_phi: int) -> np.ndarray:
     """(len(NoV), 2): A, B for one roughness (float64 quadrature, module docstring)."""
     alpha = max(float(roughness), _MIN_ROUGHNESS) ** 2
     a2 = alpha * alpha
-    xu, wu = np.polynomial.legendre.leggauss(nodes_u)
-    xu, wu = (xu + 1) / 2, wu / 2
-    xp, wp = np.polynomial.legendre.leggauss(nodes_phi)
-    phi, wp = (xp + 1) / 2 * np.pi, wp / 2
+    xu, wu = _gauss_legendre_unit(nodes_u)
+    xp, wp = _gauss_legendre_unit(nodes_phi)
+    phi = xp * np.pi
     N = np.maximum(np.asarray(NoV, np.float64), _MIN_N_DOT_V)[:, None, None]
     S = np.sqrt(1 - N * N)
     cos_phi = np.cos(phi)[None, :, None]
