@@ -203,7 +203,7 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
 #: lazily (numba alone is 0.15 s). Importing starts no threads (numba's start at the first parallel
 #: kernel), so forking after it is safe.
 _PRELOAD = ("inkproof.batch", "inkproof.commands", "inkproof.render", "inkproof.io", "numba", "cv2",
-            "inkproof.tracking", "inkproof.gloss.kernel", "inkproof.gloss.dfg")
+            "inkproof.tracking", "inkproof.gloss.kernel", "inkproof.gloss.dfg", "inkproof.gloss.prewarm")
 
 
 def _context():
@@ -252,6 +252,8 @@ def _init_worker(threads: int) -> None:
 
     if "cv2" in sys.modules:
         sys.modules["cv2"].setNumThreads(threads)
+    if "OpenImageIO" in sys.modules:  # its codecs' worker threads (default: one per core)
+        sys.modules["OpenImageIO"].attribute("threads", threads)
     if "numba" in sys.modules:
         import numba
         numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
