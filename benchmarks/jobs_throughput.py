@@ -20,7 +20,10 @@ Measured in this run, nothing copied:
    1 and with 2 workers, after an untimed one-job batch (it starts the forkserver and warms numba's
    on-disk kernel cache for both timings); each worker still pays its own start (kernel loads,
    per-process tables), as in a real ``inkproof batch``. The two alternate, best of 2 each (3 in
-   full mode): another process on the 2 cores slows the 2-worker run most.
+   full mode): another process on the 2 cores slows the 2-worker run most. The headline
+   ``batch_speedup_2_workers`` is the throughput ratio (jobs per second in a running batch: the
+   jobs past the first ``BATCH_HEAD_JOBS`` over the time they add); ``batch_wall_speedup_2_workers``
+   is the ratio of the 16-job wall times, fixed costs included.
 
 Writes ``results/jobs_throughput.csv`` (metric, value, unit) and ``results/jobs_throughput.png``
 (the A4 timings against LittleCMS, the batch timings), and prints one JSON object as its last line,
@@ -53,6 +56,10 @@ INK_NAMES = "Cyan\0Magenta\0Yellow\0Black\0Gold\0"
 #: DFG table) is a small share of its work, as in a real batch (A5 pages; A6 in --quick).
 BATCH_JOBS = 16
 BATCH_JOBS_QUICK = 16
+#: The throughput is measured as the extra jobs per extra second between a batch of these many
+#: jobs and the whole batch: fixed costs (the pool's start, each worker's first-use tables, the tail
+#: where one worker waits for the other's last job) cancel out.
+BATCH_HEAD_JOBS = 4
 
 
 def job_strip(h: int, w: int, r0: int, *, seed: int = 0, rows: int = ROWS_PER_STRIP) -> np.ndarray:
@@ -253,7 +260,8 @@ def chart(res: dict, path: Path) -> None:
     bx.set_xticks([0, 1], ["1 worker", "2 workers"])
     bx.set_ylabel("seconds", fontsize=9)
     bx.set_title(f'batch of {res["batch_jobs"]} × {res["batch_job_mpx"]:.1f} Mpx:\n'
-                 f'{res["batch_speedup_2_workers"]:.2f}× speed-up with 2 workers', fontsize=9)
+                 f'throughput {res["batch_speedup_2_workers"]:.2f}× with 2 workers '
+                 f'(wall {res["batch_wall_speedup_2_workers"]:.2f}×)', fontsize=9)
     fig.suptitle(f'inkproof jobs ({res["cpus"]} CPUs, load {res["load_avg_1min_before"]:.1f} → '
                  f'{res["load_avg_1min_after"]:.1f}{", --quick" if res["quick"] else ""})', fontsize=10)
     fig.tight_layout()
@@ -329,13 +337,26 @@ def main(argv=None) -> int:
             # it starts the forkserver (imports the pipeline once, for every later pool) and warms
             # numba's on-disk kernel cache, so neither timing pays for them
             batch_seconds(folder / "job0.tif", work / "batch-out-0", 1)
-            t1 = t2 = np.inf
+            head = work / "batch-head"                          # the first BATCH_HEAD_JOBS of them
+            head.mkdir(exist_ok=True)
+            for i in range(BATCH_HEAD_JOBS):
+                os.link(folder / f"job{i}.tif", head / f"job{i}.tif")
+            t1 = t2 = h1 = h2 = np.inf
             for _ in range(2 if args.quick else 3):            # alternating, best of each
                 t1 = min(t1, batch_seconds(folder, work / "batch-out-1", 1))
                 t2 = min(t2, batch_seconds(folder, work / "batch-out-2", 2))
+                h1 = min(h1, batch_seconds(head, work / "batch-head-1", 1))
+                h2 = min(h2, batch_seconds(head, work / "batch-head-2", 2))
             res["batch_jobs"], res["batch_job_mpx"] = n_jobs, size[0] * size[1] / 1e6
             res["batch_1_worker_s"], res["batch_2_workers_s"] = t1, t2
-            res["batch_speedup_2_workers"] = t1 / t2
+            res[f"batch_{BATCH_HEAD_JOBS}_jobs_1_worker_s"] = h1
+            res[f"batch_{BATCH_HEAD_JOBS}_jobs_2_workers_s"] = h2
+            # throughput: the jobs beyond the first BATCH_HEAD_JOBS per second of the time they add
+            # (the pool's start and the last job's wait for its partner cancel out of the difference)
+            res["batch_jobs_per_s_1_worker"] = (n_jobs - BATCH_HEAD_JOBS) / (t1 - h1)
+            res["batch_jobs_per_s_2_workers"] = (n_jobs - BATCH_HEAD_JOBS) / (t2 - h2)
+            res["batch_speedup_2_workers"] = res["batch_jobs_per_s_2_workers"] / res["batch_jobs_per_s_1_worker"]
+            res["batch_wall_speedup_2_workers"] = t1 / t2
             stage("batch")
             res["stages_s"] = stages
             bar.update(task, advance=1, description="done")
