@@ -118,7 +118,7 @@ def proof_file(path: str, out_dir: str, opts: dict, suffix: str, force: bool, li
                 job = read_pdf(p, pages=[page], dpi=float(opts.get("dpi") or 300),
                                engine=opts.get("pdf_engine") or "mupdf", box=opts.get("box") or "trim",
                                timeout=float(opts.get("gs_timeout") or 300))[0]
-            static = render.prepare(job, commands._render_settings(opts))
+            static = render.prepare(job, commands.render_settings(opts))
             setup = commands.view_setup(opts, face_size=render.face_size_for(static.gloss))
             commands.render_to_file(static, setup, target, bits=int(opts["bits"]),
                                     extra={"batch_key": key, "page": page})
@@ -263,7 +263,7 @@ def _init_worker(threads: int) -> None:
 
 
 def _write_summary(out: Path, rows: list[Row]) -> None:
-    from inkproof.output import _atomic
+    from inkproof.output import atomic_write
 
     def write_json(tmp):
         Path(tmp).write_text(json.dumps({"inkproof": __version__, "rows": [asdict(r) for r in rows]}, indent=2))
@@ -277,5 +277,5 @@ def _write_summary(out: Path, rows: list[Row]) -> None:
                 d["inks"] = ";".join(d["inks"])
                 w.writerow(d)
 
-    _atomic(out / "batch.json", write_json)
-    _atomic(out / "batch.csv", write_csv)
+    atomic_write(out / "batch.json", write_json)
+    atomic_write(out / "batch.csv", write_csv)

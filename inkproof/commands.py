@@ -49,7 +49,9 @@ def view_setup(opts: dict, *, face_size: int | None = None) -> ViewSetup:
     return ViewSetup(env, eye, source)
 
 
-def _normals(path: str | None, shape):
+def read_normal_map(path: str | None, shape):
+    """``--normal-map``: the image at ``path`` decoded to H×W×3 float32 unit normals (OpenGL
+    tangent-space convention), or None without a path. InputError for an unreadable or non-RGB file."""
     if path is None:
         return None
     from inkproof.gloss.shading import decode_normal_map
@@ -91,7 +93,7 @@ def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
         return streamed
     job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
                    pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]))
-    static = render.prepare(job, _render_settings(opts), normals=_normals(opts["normal_map"], job.shape))
+    static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
     setup = view_setup(opts, face_size=render.face_size_for(static.gloss))
     extra = {"webcam": opts["webcam"], "env_option": opts["env"]}
     if opts["sweep"]:
@@ -117,7 +119,7 @@ def _maybe_stream(job_path: str, output: str, opts: dict, *, stdout) -> int | No
     if source is None:
         return None
     with source:
-        settings = _render_settings(opts)
+        settings = render_settings(opts)
         setup = view_setup(opts, face_size=stream.face_size_for_inks(source.names, settings))
         result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
                                      eye_mm=setup.eye_mm, eye_source=setup.eye_source, bits=int(opts["bits"]),
@@ -162,7 +164,9 @@ def _band_source(job_path: str, opts: dict, *, always: bool):
     return src
 
 
-def _render_settings(opts: dict):
+def render_settings(opts: dict):
+    """The RenderSettings the proof options ``opts`` (cli.PROOF_DEFAULTS keys) ask for — one place
+    for proof, the banded proof and batch."""
     from inkproof import render
     return render.RenderSettings(press=str(opts["press"]), intent=opts["intent"], display=opts["display"],
                                  clamp=opts["clamp"], view_model=opts["view_model"],

@@ -94,7 +94,7 @@ def write_image(path: str | Path, rgb_encoded: np.ndarray, *, icc_profile: bytes
         if not ok:
             raise OutputError(f"cannot write image ({oiio.geterror()})", path)
 
-    return _atomic(path, write)
+    return atomic_write(path, write)
 
 
 def _umask() -> int:
@@ -103,7 +103,7 @@ def _umask() -> int:
     return mask
 
 
-def _atomic(path: Path, write) -> Path:
+def atomic_write(path: Path, write) -> Path:
     """Run ``write(tmp_path)`` then rename onto ``path``; nothing is left behind on failure."""
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent or ".")
@@ -156,7 +156,7 @@ def write_animation(path: str | Path, frames: list[np.ndarray], *, icc_profile: 
             if os.path.getsize(tmp) == 0:
                 raise OSError("the MP4 encoder wrote nothing")
 
-    return _atomic(path, write)
+    return atomic_write(path, write)
 
 
 def read_settings(path: str | Path) -> dict:

@@ -605,7 +605,7 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     import OpenImageIO as oiio
 
     from inkproof.color.icc import display_profile
-    from inkproof.output import FORMATS, _atomic
+    from inkproof.output import FORMATS, atomic_write
 
     library = library or InkLibrary.load(settings.ink_files)
     library.resolve(source.names, source=source.path)  # unknown inks fail before any output
@@ -645,7 +645,7 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
         if not ok:
             raise OutputError(f"cannot write image ({oiio.geterror()})", path)
 
-    _atomic(path, write)
+    atomic_write(path, write)
     return StreamResult(path, (h, w), source.names, recorded, metal[0] / float(max(h * w, 1)), n_bands)
 
 

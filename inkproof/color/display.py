@@ -41,7 +41,7 @@ class DisplayModel:
         x = np.clip(np.asarray(rgb_linear, np.float32), 0.0, 1.0)
         out = np.empty_like(x)
         for i, curve in enumerate(self.curves):
-            out[..., i] = _inverse(curve, x[..., i])
+            out[..., i] = curve_inverse(curve, x[..., i])
         return out
 
     def decode(self, rgb_encoded: np.ndarray) -> np.ndarray:
@@ -53,7 +53,7 @@ class DisplayModel:
         return out
 
 
-def _inverse(curve: Curve, y: np.ndarray) -> np.ndarray:
+def curve_inverse(curve: Curve, y: np.ndarray) -> np.ndarray:
     """Inverse of an ICC curve on [0, 1]: analytic for gamma and para curves, by interpolation in
     the (monotone) table otherwise."""
     f32 = np.float32

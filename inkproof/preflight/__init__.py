@@ -89,7 +89,7 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
 
 
 def _write(result: PreflightResult, fmt: Format, target: Path) -> Path:
-    from inkproof.output import _atomic
+    from inkproof.output import atomic_write
 
     if fmt == "json":
         text = json.dumps(result.report, indent=2, ensure_ascii=False)
@@ -97,7 +97,7 @@ def _write(result: PreflightResult, fmt: Format, target: Path) -> Path:
         from inkproof.preflight.html import render_html
         text = render_html(result.report, result.pages, library=result.library, press=result.press,
                            display=result.display)
-    return _atomic(target, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    return atomic_write(target, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 
 
 def _worker(path: str, out_dir: str | None, fmt: Format, name: str, rules_spec, press, inks, display, dpi) -> dict:
@@ -222,9 +222,9 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
             print(f"inkproof: error: {r['error']}", file=stderr)
     index = [{k: v for k, v in r.items() if k != "summary_report"} for r in rows]
     if out_dir is not None:
-        from inkproof.output import _atomic
+        from inkproof.output import atomic_write
         doc = {"schema_version": SCHEMA_VERSION, "inkproof": __version__, "rules": rule_set.name, "files": index}
-        _atomic(out_dir / "preflight.json",
+        atomic_write(out_dir / "preflight.json",
                 lambda tmp: Path(tmp).write_text(json.dumps(doc, indent=2, ensure_ascii=False), encoding="utf-8"))
     counts = {s: sum(r["status"] == s for r in rows) for s in ("pass", "warnings", "fail", "error")}
     print(f"{len(rows)} job(s): {counts['pass']} pass, {counts['warnings']} warnings only, {counts['fail']} with "

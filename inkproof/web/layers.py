@@ -256,7 +256,7 @@ def display_encode(display: str) -> dict:
 
     Range: ``display_from_xyz_d50``: 3×3 rows (rgb_linear = M · xyz_d50, ``icc.display_from_xyz_d50``)
     and the curve the encode inverts, as the ICC profile gives it (the *decoding* curve Y = f(X);
-    the shader applies its inverse exactly as ``color.display._inverse``):
+    the shader applies its inverse exactly as ``color.display.curve_inverse``):
 
     * {"kind": "para", "function_type": t, "params": [g, a, b, c, d, e, f]} — ICC.1:2010
       parametricCurveType; sRGB and Display P3: type 3 (the sRGB curve), Rec. 2020: type 3 (BT.709's);
@@ -266,7 +266,7 @@ def display_encode(display: str) -> dict:
     * sampled (table) curves: {"kind": "table", "encode": [three lists]} — the encode sampled at 1024
       equally spaced linear values, for linear interpolation.
     """
-    from inkproof.color.display import _inverse, display_model
+    from inkproof.color.display import curve_inverse, display_model
 
     model = display_model(display)
     matrix = [[float(v) for v in row] for row in np.asarray(model.display_from_xyz, np.float64)]
@@ -274,7 +274,7 @@ def display_encode(display: str) -> dict:
     curves = model.curves
     if any(c.kind == "table" for c in curves):
         x = np.linspace(0.0, 1.0, 1024, dtype=np.float32)
-        return {"kind": "table", "encode": [[round(float(v), 7) for v in _inverse(c, x)] for c in curves], **base}
+        return {"kind": "table", "encode": [[round(float(v), 7) for v in curve_inverse(c, x)] for c in curves], **base}
 
     def one(curve) -> dict:
         if curve.kind == "identity":

@@ -224,8 +224,8 @@ class ViewServer:
         job = L.read_view_job(job_path, opts, view_dpi=view_dpi)
         normals = None
         if opts.get("normal_map"):
-            from inkproof.commands import _normals
-            normals = _normals(opts["normal_map"], job.shape)
+            from inkproof.commands import read_normal_map
+            normals = read_normal_map(opts["normal_map"], job.shape)
             _check_normals_aspect(normals, job, opts["normal_map"])
             normals = L.resample_normals(normals, job.shape)
         frame = None
@@ -447,7 +447,7 @@ class ViewServer:
             return self.scene()
 
     def save_inks(self, body: dict) -> dict:
-        from inkproof.output import _atomic
+        from inkproof.output import atomic_write
 
         with self._lock:
             overrides = self._overrides
@@ -457,7 +457,7 @@ class ViewServer:
         text = L.overrides_toml(overrides, job=Path(str(self._base_job.source)).name)
         with self._save_lock:
             path = _unique(self.out_dir, f"{stem}-inks", ".toml")
-            _atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+            atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
         return {"path": str(path), "inks": overrides}
 
     # --- save proof ----------------------------------------------------------------------------
