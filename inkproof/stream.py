@@ -312,35 +312,19 @@ def is_pdf(path: Path) -> bool:
 
 def _read_header(path: Path, spot_names, spot_polarity):
     """``read_tiff``'s interpretation of the first page without its pixels (same rules, same order)."""
-    from inkproof.io import photoshop
 
     notes: list[str] = []
     with tiffio._open_tiff(path) as (tif, log):
         page = tiffio._first_page(tif, path, log)
-        photometric = int(page.photometric)
-        if photometric != tiffio._SEPARATED:
-            found = tiffio._PHOTOMETRIC_NAMES.get(photometric, f"photometric {photometric}")
-            raise InputError(f"is {found}, not a CMYK print job (PhotometricInterpretation must be "
-                             "Separated)", path)
-        if tiffio._int_tag(page, tiffio._TAG_INK_SET, tiffio._INKSET_CMYK) != tiffio._INKSET_CMYK:
-            raise InputError("InkSet is not CMYK (a multi-ink TIFF); inkproof reads CMYK TIFFs with "
-                             "spot channels as extra samples", path)
-        n_samples = int(page.samplesperpixel)
-        if n_samples < 4:
-            raise InputError(f"Separated TIFF with {n_samples} samples; CMYK needs 4", path)
+        n_samples = tiffio.separated_samples(page, path)
         maxval = tiffio._sample_max(page, path)
-        if 0 in page.shape:
-            raise InputError(f"zero-size image ({page.imagewidth} × {page.imagelength} px)", path)
+        tiffio.check_page_data(page, path)
         if page.is_tiled:
             raise InputError("streaming reads stripped TIFFs; this one is tiled (use the whole-page path)", path)
         if tiffio._int_tag(page, 274, 1) != 1:
             raise InputError("streaming reads Orientation 1 (top-left) only (use the whole-page path)", path)
         if page.bitspersample not in (8, 16):
             raise InputError(f"streaming reads 8- or 16-bit samples, this file has {page.bitspersample}", path)
-        size = path.stat().st_size
-        ends = [o + n for o, n in zip(page.dataoffsets, page.databytecounts) if n]
-        if not ends or max(ends) > size:
-            raise InputError("truncated TIFF: image data runs past the end of the file", path)
         planar = int(page.planarconfig) == 2
         h, w = int(page.imagelength), int(page.imagewidth)
         rps = min(int(page.rowsperstrip or h), h)
@@ -356,25 +340,9 @@ def _read_header(path: Path, spot_names, spot_polarity):
         if len(tif.pages) > 1:
             notes.append(f"{len(tif.pages)} pages: only the first is read")
         notes.extend(tiffio._log_notes(log))
-        extrasamples = [int(v) for v in (page.extrasamples or ())]
+        extrasamples = page.extrasamples
 
-    n_extra = n_samples - 4
-    extrasamples = (extrasamples + [0] * n_extra)[:n_extra]
-    alpha_idx = [i for i, v in enumerate(extrasamples) if v in tiffio._ALPHA_KINDS]
-    names: list = []
-    displays: list = []
-    if resources_raw is not None:
-        try:
-            resources = photoshop.parse_image_resources(bytes(resources_raw), source=path)
-            names = photoshop.channel_names(resources, source=path)
-            displays = photoshop.display_info(resources, source=path)
-        except InputError as e:
-            notes.append(f"Photoshop image resources (tag 34377) ignored: {str(e).split(': ', 1)[-1]}")
-    names = tiffio._align(names, n_extra, alpha_idx, "channel names", notes)
-    displays = tiffio._align(displays, n_extra, alpha_idx, "DisplayInfo", notes)
-    if not any(names) and ink_names:
-        names = ink_names[4:]
-    extras = [tiffio._Extra(i, extrasamples[i], names[i] or None, displays[i]) for i in range(n_extra)]
+    extras = tiffio.extra_channels(n_samples, extrasamples, resources_raw, ink_names, notes, path)
     spots = tiffio.select_spots(extras, spot_names=spot_names, spot_polarity=spot_polarity,
                                 has_resources=resources_raw is not None, notes=notes, path=path)
     channels = [BandChannel(ink, i, False) for i, ink in enumerate(PROCESS_INKS)]

@@ -343,19 +343,7 @@ def read_tiff(path: str | Path, *, spot_names: Sequence[str] | None = None,
     notes: list[str] = []
     with _open_tiff(path) as (tif, log):
         page = _first_page(tif, path, log)
-        photometric = int(page.photometric)
-        if photometric != _SEPARATED:
-            found = _PHOTOMETRIC_NAMES.get(photometric, f"photometric {photometric}")
-            hint = "; single-plate files are read as a set named job(Ink).tif" if photometric in (0, 1) else ""
-            raise InputError(f"is {found}, not a CMYK print job (PhotometricInterpretation must be "
-                             f"Separated){hint}", path)
-        inkset = _int_tag(page, _TAG_INK_SET, _INKSET_CMYK)
-        if inkset != _INKSET_CMYK:
-            raise InputError("InkSet is not CMYK (a multi-ink TIFF); inkproof reads CMYK TIFFs with "
-                             "spot channels as extra samples", path)
-        n_samples = int(page.samplesperpixel)
-        if n_samples < 4:
-            raise InputError(f"Separated TIFF with {n_samples} samples; CMYK needs 4", path)
+        n_samples = separated_samples(page, path)
         maxval = _sample_max(page, path)
         planes = _read_planes(page, path)
         orientation = _int_tag(page, 274, 1)
@@ -370,11 +358,48 @@ def read_tiff(path: str | Path, *, spot_names: Sequence[str] | None = None,
             notes.append(f"{len(tif.pages)} pages: only the first is read")
         notes.extend(_log_notes(log))
 
-    n_extra = n_samples - 4
-    extrasamples = [int(v) for v in (page.extrasamples or ())]
-    extrasamples = (extrasamples + [0] * n_extra)[:n_extra]
-    alpha_idx = [i for i, v in enumerate(extrasamples) if v in _ALPHA_KINDS]
+    extras = extra_channels(n_samples, page.extrasamples, resources_raw, ink_names, notes, path)
 
+    separations = [Separation(ink, _coverage(planes[i], maxval, inverted=False))
+                   for i, ink in enumerate(PROCESS_INKS)]
+    spots = select_spots(extras, spot_names=spot_names, spot_polarity=spot_polarity,
+                         has_resources=resources_raw is not None, notes=notes, path=path)
+    for s in spots:
+        hint = s.display.hint if s.display is not None else None
+        coverage = _coverage(planes[4 + s.index], maxval, inverted=spot_polarity == "photoshop")
+        separations.append(Separation(s.name, coverage, hint))
+    _check_unique([s.name for s in separations], path)
+    return Job(tuple(separations), dpi, path, icc, icc_description, tuple(notes))
+
+
+def separated_samples(page: tifffile.TiffPage, path: Path) -> int:
+    """Samples per pixel of a CMYK (+ extra samples) page; InputError naming what the page is
+    otherwise (another photometric, a multi-ink InkSet, fewer than 4 samples)."""
+    photometric = int(page.photometric)
+    if photometric != _SEPARATED:
+        found = _PHOTOMETRIC_NAMES.get(photometric, f"photometric {photometric}")
+        hint = "; single-plate files are read as a set named job(Ink).tif" if photometric in (0, 1) else ""
+        raise InputError(f"is {found}, not a CMYK print job (PhotometricInterpretation must be "
+                         f"Separated){hint}", path)
+    if _int_tag(page, _TAG_INK_SET, _INKSET_CMYK) != _INKSET_CMYK:
+        raise InputError("InkSet is not CMYK (a multi-ink TIFF); inkproof reads CMYK TIFFs with "
+                         "spot channels as extra samples", path)
+    n_samples = int(page.samplesperpixel)
+    if n_samples < 4:
+        raise InputError(f"Separated TIFF with {n_samples} samples; CMYK needs 4", path)
+    return n_samples
+
+
+def extra_channels(n_samples: int, extrasamples, resources_raw, ink_names, notes: list[str],
+                   path: Path) -> list[_Extra]:
+    """The extra samples (beyond CMYK) of a Separated TIFF page with what is known of each: its
+    ExtraSamples kind, its name (Photoshop channel names, else the InkNames tag) and Photoshop's
+    DisplayInfo — the input of :func:`select_spots`, for the whole-page and the banded reader.
+    Unreadable Photoshop resources are ignored with a note."""
+    n_extra = n_samples - 4
+    kinds = [int(v) for v in (extrasamples or ())]
+    kinds = (kinds + [0] * n_extra)[:n_extra]
+    alpha_idx = [i for i, v in enumerate(kinds) if v in _ALPHA_KINDS]
     names: list = []
     displays: list = []
     if resources_raw is not None:
@@ -388,18 +413,7 @@ def read_tiff(path: str | Path, *, spot_names: Sequence[str] | None = None,
     displays = _align(displays, n_extra, alpha_idx, "DisplayInfo", notes)
     if not any(names) and ink_names:
         names = ink_names[4:]
-    extras = [_Extra(i, extrasamples[i], names[i] or None, displays[i]) for i in range(n_extra)]
-
-    separations = [Separation(ink, _coverage(planes[i], maxval, inverted=False))
-                   for i, ink in enumerate(PROCESS_INKS)]
-    spots = select_spots(extras, spot_names=spot_names, spot_polarity=spot_polarity,
-                         has_resources=resources_raw is not None, notes=notes, path=path)
-    for s in spots:
-        hint = s.display.hint if s.display is not None else None
-        coverage = _coverage(planes[4 + s.index], maxval, inverted=spot_polarity == "photoshop")
-        separations.append(Separation(s.name, coverage, hint))
-    _check_unique([s.name for s in separations], path)
-    return Job(tuple(separations), dpi, path, icc, icc_description, tuple(notes))
+    return [_Extra(i, kinds[i], names[i] or None, displays[i]) for i in range(n_extra)]
 
 
 def select_spots(extras: Sequence["_Extra"], *, spot_names, spot_polarity: str, has_resources: bool,
