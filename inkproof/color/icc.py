@@ -93,8 +93,10 @@ def press_profile(spec: str | Path) -> Profile:
     return prof
 
 
+@lru_cache(maxsize=8)
 def press_profile_from_bytes(data: bytes, name: str, source: Path) -> Profile:
-    """A press profile embedded in a job (``--press embedded``)."""
+    """A press profile embedded in a job (``--press embedded``). Cached like the shipped ones: a
+    banded proof resolves the press once per band."""
     try:
         cms = ImageCms.ImageCmsProfile(io.BytesIO(data))
     except (OSError, ImageCms.PyCMSError, ValueError) as e:
