@@ -97,11 +97,6 @@ class FaceTruth:
     frame_size: tuple[int, int]
 
     @property
-    def centre_px(self) -> tuple[float, float]:
-        x, y, w, h = self.face_px
-        return (x + 0.5 * w, y + 0.5 * h)
-
-    @property
     def width_px(self) -> float:
         return self.face_px[2]
 
