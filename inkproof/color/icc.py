@@ -14,7 +14,7 @@ import hashlib
 import io
 import warnings
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Literal
 
@@ -55,8 +55,9 @@ class Profile:
     color_space: str
     cms: ImageCms.ImageCmsProfile
 
-    @property
+    @cached_property
     def digest(self) -> str:
+        """First 16 hex digits of the profile's SHA-256 (computed once: a banded proof asks per band)."""
         return hashlib.sha256(self.data).hexdigest()[:16]
 
 
