@@ -1,6 +1,9 @@
 """``inkproof batch``: proofs for many jobs, each file isolated, outputs atomic and up to date.
 
-Work is one file per task in a pool of worker processes (``--jobs``, default: the number of cores).
+Work is one file per task in a pool of worker processes. ``--jobs N`` is how many cores the batch
+may use (default: all), as ``make -j``: N single-threaded workers, or, when there are fewer files
+than N, one worker per file with the spare cores as its kernels' threads (``threads_per_worker``),
+so ``--jobs 1`` keeps to one core and a lone B1 sheet still uses every core.
 A file that raises becomes an error row with its one-line reason; a file that crashes its worker
 (a segfault in a backend) breaks the pool, so the pool is rebuilt and every file that was in flight
 is retried alone: the one that breaks it again is the crasher and becomes an error row. The rest
@@ -92,8 +95,7 @@ def _up_to_date(target: Path, key: str) -> bool:
 
 def proof_file(path: str, out_dir: str, opts: dict, suffix: str, force: bool, library_digest: str) -> list[dict]:
     """Worker: every page of one job file → proofs in ``out_dir``; returns rows (as dicts)."""
-    from inkproof import commands, render
-    from inkproof.io import read_job
+    from inkproof import commands
 
     p = Path(path)
     t0 = time.perf_counter()
@@ -101,7 +103,7 @@ def proof_file(path: str, out_dir: str, opts: dict, suffix: str, force: bool, li
     rows: list[dict] = []
     try:
         if p.suffix.lower() == ".pdf" or _is_pdf(p):
-            from inkproof.io.pdf import pdf_page_count, read_pdf
+            from inkproof.io.pdf import pdf_page_count
             n = pdf_page_count(p)
             pages = list(range(1, n + 1))
         else:
@@ -112,17 +114,10 @@ def proof_file(path: str, out_dir: str, opts: dict, suffix: str, force: bool, li
             if not force and _up_to_date(target, key):
                 rows.append(asdict(Row(path, page, "skipped", output=str(target))))
                 continue
-            if page is None:
-                job = read_job(p, spot_names=opts["spot_names"])
-            else:
-                job = read_pdf(p, pages=[page], dpi=float(opts.get("dpi") or 300),
-                               engine=opts.get("pdf_engine") or "mupdf", box=opts.get("box") or "trim",
-                               timeout=float(opts.get("gs_timeout") or 300))[0]
-            static = render.prepare(job, commands.render_settings(opts))
-            setup = commands.view_setup(opts, face_size=render.face_size_for(static.gloss))
-            commands.render_to_file(static, setup, target, bits=int(opts["bits"]),
-                                    extra={"batch_key": key, "page": page})
-            rows.append(asdict(Row(path, page, "ok", inks=list(job.names),
+            done = commands.proof_page(p, target, {**opts, "page": page or 1},
+                                       extra={"webcam": opts["webcam"], "env_option": opts["env"],
+                                              "batch_key": key, "page": page})
+            rows.append(asdict(Row(path, page, "ok", inks=list(done.names),
                                    time_s=round(time.perf_counter() - t1, 3), output=str(target))))
     except InkproofError as e:
         rows.append(asdict(Row(path, None, "error", error=str(e), time_s=round(time.perf_counter() - t0, 3))))
@@ -139,10 +134,16 @@ def _is_pdf(p: Path) -> bool:
         return False
 
 
+def threads_per_worker(jobs: int, workers: int) -> int:
+    """Kernel threads each of ``workers`` processes gets from a budget of ``jobs`` cores (≥ 1)."""
+    return max(1, jobs // max(1, workers))
+
+
 def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None = None, force: bool = False,
-              suffix: str = ".png", stdout=None) -> tuple[list[Row], int]:
+              suffix: str = ".png", stdout=None, threads: int | None = None) -> tuple[list[Row], int]:
     """Proof every input; write ``batch.json`` and ``batch.csv`` into ``out_dir``. Returns the rows and
-    the number of failed files."""
+    the number of failed files. ``jobs``: cores to use (default: all); ``threads``: kernel threads per
+    worker instead of ``threads_per_worker`` (benchmarks/jobs_throughput.py compares the two)."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -175,10 +176,9 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
             else:
                 batch, pending, parallel = pending, [], jobs
             workers = min(parallel, len(batch))
-            threads = max(1, (os.cpu_count() or 1) // workers)
             with _pool_environment(), \
-                    cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(),
-                                           initializer=_init_worker, initargs=(threads,)) as pool:
+                    cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_init_worker,
+                                           initargs=(threads or threads_per_worker(jobs, workers),)) as pool:
                 futures = {pool.submit(proof_file, f, str(out), opts, suffix, force, digest): f for f in batch}
                 broken: list[str] = []
                 for fut in cf.as_completed(futures):
@@ -243,9 +243,9 @@ class _pool_environment:
 
 
 def _init_worker(threads: int) -> None:
-    """Pool initializer: this worker's numba kernels (and OpenCV's) run on ``threads`` threads (cores /
-    workers), so one worker uses every core and two workers on two cores measure scaling, not
-    oversubscription. The forkserver has imported numba (its thread count then is the cores, or
+    """Pool initializer: this worker's numba kernels (and OpenCV's, OpenImageIO's) run on ``threads``
+    threads (``threads_per_worker``), so the workers together keep to the ``--jobs`` cores and never
+    oversubscribe them. The forkserver has imported numba (its thread count then is the cores, or
     NUMBA_NUM_THREADS); where it has not (spawn), NUMBA_NUM_THREADS is set before the worker first
     imports it."""
     import sys

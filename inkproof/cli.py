@@ -112,7 +112,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="spot-free pixels of a banded proof: link (default; a 25^4 device link, "
                         "dE00 <= 0.18 to the exact chain) or exact (the float chain per pixel)")
     o.add_argument("--stream", choices=["auto", "always", "never"], default=S,
-                   help="proof a TIFF or PDF page band by band in bounded memory: auto (from 32 Mpx), always, never")
+                   help="proof band by band in bounded memory: auto (default: every CMYK TIFF and PDF page; "
+                        "relief and plate sets whole), always (refuse a job that cannot be banded), never")
     o.add_argument("--sweep", type=_sweep_count, default=S, metavar="N",
                    help="N views as the head moves left to right: -o .png (animated), .gif or .mp4, "
                         "plus a contact sheet NAME-sheet.png")
@@ -133,7 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("inputs", nargs="+", metavar="INPUT")
     b.add_argument("-o", "--output", required=True, help="output folder")
     b.add_argument("--config", help="TOML file with option defaults")
-    b.add_argument("--jobs", type=int, default=None, help="worker processes (default: the number of cores)")
+    b.add_argument("--jobs", type=int, default=None,
+                   help="cores to use, as make -j (default: all): N worker processes; fewer files than N "
+                        "share the spare cores as threads")
     b.add_argument("--force", action="store_true", help="redo proofs that are up to date")
     b.add_argument("--format", choices=["png", "tif"], default="png")
     _add_render_options(b)

@@ -88,53 +88,86 @@ def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
     from inkproof.output import ANIMATION_FORMATS, FORMATS, check_writable
 
     check_writable(output, ANIMATION_FORMATS if opts["sweep"] else FORMATS)
-    streamed = _maybe_stream(job_path, output, opts, stdout=stdout)
-    if streamed is not None:
-        return streamed
+    extra = {"webcam": opts["webcam"], "env_option": opts["env"]}
+    if opts["sweep"]:
+        _check_whole_page(opts)
+        job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
+                       pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]))
+        static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
+        setup = view_setup(opts, face_size=render.face_size_for(static.gloss))
+        return _sweep(static, setup, output, int(opts["sweep"]), extra, stdout=stdout)
+    done = proof_page(job_path, output, opts, extra=extra)
+    h, w = done.shape
+    bands = "" if done.bands is None else f" in {done.bands} bands"
+    print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
+          f"metallic {100 * done.metallic_fraction:.1f} % of the page, eye "
+          f"({', '.join(f'{v:.0f}' for v in done.eye_mm)}) mm [{done.eye_source}]", file=stdout)
+    return ExitStatus.OK
+
+
+@dataclass(frozen=True)
+class PageProof:
+    """What ``proof_page`` wrote: page size (H, W), the job's inks, the metal share of the page, the
+    band count (None: proofed whole) and the eye it was seen from."""
+
+    shape: tuple[int, int]
+    names: tuple[str, ...]
+    metallic_fraction: float
+    bands: int | None
+    eye_mm: tuple[float, float, float]
+    eye_source: str
+
+
+def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None) -> PageProof:
+    """Page ``opts["page"]`` of a job → one proof file, written atomically: the one path ``proof`` and
+    every ``batch`` worker take.
+
+    ``--stream auto`` (the default) proofs band by band whenever the job can be read that way — a
+    stripped CMYK(+spot) TIFF or a PDF page, either engine: memory is bounded by the band, not the
+    page, and spot-free pixels take the device link (``--precision``), so it is also the faster path
+    (an A5 page at 300 dpi: 0.28 s against 0.54 s whole, ``benchmarks/jobs_throughput.py``). Proofed
+    whole: other jobs (tiled or rotated TIFFs, plate sets, RIP plates), ``--normal-map`` (relief
+    needs the page), ``--stream never``. ``--stream always`` refuses a job that cannot be banded
+    instead of holding it whole."""
+    from inkproof import render, stream
+    from inkproof.io import read_job
+
+    extra = dict(extra or {})
+    if opts["stream"] != "never":
+        if opts["normal_map"]:
+            _check_whole_page(opts)
+        else:
+            source = band_source(job_path, opts, strict=opts["stream"] == "always")
+            if source is not None:
+                with source:
+                    settings = render_settings(opts)
+                    setup = view_setup(opts, face_size=stream.face_size_for_inks(source.names, settings))
+                    result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
+                                                 eye_mm=setup.eye_mm, eye_source=setup.eye_source,
+                                                 bits=int(opts["bits"]), extra={**extra, "streamed": True})
+                return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
+                                 setup.eye_mm, setup.eye_source)
     job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
                    pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]))
     static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
     setup = view_setup(opts, face_size=render.face_size_for(static.gloss))
-    extra = {"webcam": opts["webcam"], "env_option": opts["env"]}
-    if opts["sweep"]:
-        return _sweep(static, setup, output, int(opts["sweep"]), extra, stdout=stdout)
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
-    eye = ", ".join(f"{v:.0f}" for v in setup.eye_mm)
-    print(f"{output}: {job.shape[1]}×{job.shape[0]} px, inks {', '.join(job.names)}, "
-          f"metallic {100 * static.gloss.coverage_fraction():.1f} % of the page, eye ({eye}) mm [{setup.eye_source}]",
-          file=stdout)
-    return ExitStatus.OK
+    return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
+                     setup.eye_mm, setup.eye_source)
 
 
-def _maybe_stream(job_path: str, output: str, opts: dict, *, stdout) -> int | None:
-    """Proof a large job band by band (bounded memory): a stripped CMYK TIFF, or the PDF page
-    ``--page`` (either engine). None when the whole-page path applies: another kind of job, small
-    enough to hold (``stream.should_stream``, unless ``--stream always``), or options the band path
-    does not do (relief, sweep)."""
-    from inkproof import stream
-
-    if opts["stream"] == "never" or opts["sweep"] or opts["normal_map"]:
-        return None
-    source = _band_source(job_path, opts, always=opts["stream"] == "always")
-    if source is None:
-        return None
-    with source:
-        settings = render_settings(opts)
-        setup = view_setup(opts, face_size=stream.face_size_for_inks(source.names, settings))
-        result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
-                                     eye_mm=setup.eye_mm, eye_source=setup.eye_source, bits=int(opts["bits"]),
-                                     extra={"webcam": opts["webcam"], "env_option": opts["env"], "streamed": True})
-    h, w = result.shape
-    print(f"{output}: {w}×{h} px in {result.bands} bands, inks {', '.join(result.names)}, "
-          f"metallic {100 * result.metallic_fraction:.1f} % of the page, eye "
-          f"({', '.join(f'{v:.0f}' for v in setup.eye_mm)}) mm [{setup.eye_source}]", file=stdout)
-    return ExitStatus.OK
+def _check_whole_page(opts: dict) -> None:
+    """``--stream always`` with an option only the whole-page path does: a usage error, not a silent
+    whole-page proof."""
+    if opts["stream"] == "always":
+        what = "--sweep" if opts["sweep"] else "--normal-map"
+        raise InputError(f"--stream always cannot be combined with {what} (it needs the whole page)")
 
 
-def _band_source(job_path: str, opts: dict, *, always: bool):
-    """An open band source for the job, or None (the whole-page path reads it, or says what is wrong).
-
-    The size test comes first and is cheap: a TIFF's header, a PDF page's boxes (nothing is drawn)."""
+def band_source(job_path: str | Path, opts: dict, *, strict: bool = False):
+    """An open band source for page ``opts["page"]`` of the job, or None: the whole-page path reads it
+    (or says what is wrong with it). ``strict`` (``--stream always``): an InputError saying why the job
+    cannot be read band by band, instead of None. Cheap: a TIFF's header, a PDF page's boxes."""
     from inkproof import stream
     from inkproof.io.tiff import looks_like_tiff
 
@@ -146,22 +179,21 @@ def _band_source(job_path: str, opts: dict, *, always: bool):
 
         dpi = DEFAULT_DPI if opts["dpi"] is None else float(opts["dpi"])
         try:
-            shape = pdf_page_shape(path, dpi=dpi, page=int(opts["page"]), box=opts["box"])
+            pdf_page_shape(path, dpi=dpi, page=int(opts["page"]), box=opts["box"])
         except InputError:
             return None  # read_job says what is wrong
-        if not always and not stream.should_stream(shape):
-            return None
         return stream.PdfBandSource(path, dpi=dpi, page=int(opts["page"]), engine=opts["pdf_engine"],
                                     box=opts["box"], timeout=float(opts["gs_timeout"]))
     if not looks_like_tiff(path):
+        if strict:
+            raise InputError("--stream always: only a CMYK TIFF or a PDF page can be proofed band by band", path)
         return None
     try:
-        src = stream.TiffBandSource(job_path, spot_names=opts["spot_names"])
+        return stream.TiffBandSource(job_path, spot_names=opts["spot_names"])
     except InputError:
+        if strict:
+            raise
         return None  # tiled, rotated or not CMYK: read_job says what is wrong, or reads it whole
-    if not always and not stream.should_stream(src.shape):
-        return None
-    return src
 
 
 def render_settings(opts: dict):

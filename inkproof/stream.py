@@ -47,6 +47,7 @@ at 300 dpi with CMYK + Gold, a third of it metal, peaks at ≈ 0.5 GB resident w
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -60,17 +61,13 @@ from inkproof.inks import InkLibrary
 from inkproof.io import tiff as tiffio
 from inkproof.job import PROCESS_INKS, Job, Separation, SpotHint
 
-__all__ = ["BAND_PX", "STREAM_MIN_PX", "BandChannel", "BandSource", "PdfBandSource", "TiffBandSource",
-           "StreamResult", "face_size_for_inks", "open_band_source", "proof_band", "stream_proof",
-           "should_stream"]
+__all__ = ["BAND_PX", "BandChannel", "BandSource", "PdfBandSource", "TiffBandSource",
+           "StreamResult", "face_size_for_inks", "open_band_source", "proof_band", "stream_proof"]
 
 #: Pixels per band (≈ 1 Mpx: 125 rows of a B1 sheet). Small enough that a band whose every pixel
 #: is metallic (the float path, ≈ 250 B/px of temporaries) stays well under the 1 GB budget, large
 #: enough that per-band Python overhead is < 1 % of the work.
 BAND_PX = 1 << 20
-#: Pages from this size on are worth streaming (``should_stream``): 4 × A4 at 300 dpi. Below it the
-#: whole-page path's arrays (≈ 60 B/px for CMYK + one spot, plus temporaries) fit in well under 2 GB.
-STREAM_MIN_PX = 32_000_000
 
 
 # --------------------------------------------------------------------------------------------
@@ -473,12 +470,16 @@ class _HeaderJob:
         return self.source_obj.path
 
 
+@lru_cache(maxsize=1)
 def _lab_to_xyz_white() -> np.ndarray:
-    """The white colour-science's Lab_to_XYZ uses for ``icc.XY_D50_ICC`` (float64, as it computes it)."""
+    """The white colour-science's Lab_to_XYZ uses for ``icc.XY_D50_ICC`` (float64, as it computes it;
+    read-only, computed once: every band asks)."""
     import colour
     from inkproof.color import icc
 
-    return np.asarray(colour.xyY_to_XYZ(colour.xy_to_xyY(icc.XY_D50_ICC)), np.float64)
+    white = np.asarray(colour.xyY_to_XYZ(colour.xy_to_xyY(icc.XY_D50_ICC)), np.float64)
+    white.flags.writeable = False
+    return white
 
 
 _THRESHOLDS: dict = {}
@@ -529,11 +530,6 @@ class StreamResult:
     settings: dict
     metallic_fraction: float
     bands: int
-
-
-def should_stream(shape: tuple[int, int]) -> bool:
-    """True when a page of ``shape`` (H, W) is large enough to be proofed band-wise."""
-    return shape[0] * shape[1] >= STREAM_MIN_PX
 
 
 def stream_proof(job: str | Path | BandSource, output: str | Path, *,

@@ -61,6 +61,27 @@ def test_rerun_skips_up_to_date_proofs_and_force_redoes_them(tmp_path, examples_
     assert "1 proofed" in forced[1]
 
 
+def test_batch_proofs_each_page_as_proof_does_banded_with_the_same_pixels(tmp_path, examples_dir):
+    """One path for both (``commands.proof_page``): a TIFF is proofed band by band in a batch too
+    (bounded memory for any sheet) and its pixels are ``inkproof proof``'s, bit for bit; the batch
+    records its key beside the same settings."""
+    import numpy as np
+    from PIL import Image
+
+    from inkproof.output import read_settings
+
+    src = tmp_path / "card.tif"
+    shutil.copy(examples_dir / "card.tif", src)
+    single, out = tmp_path / "single.png", tmp_path / "out"
+    assert run("proof", str(src), "--env", "studio", "-o", str(single))[0] == 0
+    assert run("batch", str(src), "-o", str(out), "--env", "studio", "--jobs", "1")[0] == 0
+    a, b = np.asarray(Image.open(single)), np.asarray(Image.open(out / "card.png"))
+    assert np.array_equal(a, b)
+    batch_settings, proof_settings = read_settings(out / "card.png"), read_settings(single)
+    assert batch_settings.pop("batch_key") and batch_settings.pop("page", "absent") is None
+    assert batch_settings == proof_settings and proof_settings["streamed"] is True
+
+
 def test_glob_inputs_and_no_match_is_a_usage_error(tmp_path, examples_dir):
     shutil.copy(examples_dir / "card.tif", tmp_path / "a.tif")
     code, stdout, _ = run("batch", str(tmp_path / "*.tif"), "-o", str(tmp_path / "o"), "--env", "studio", "--jobs", "1")
@@ -74,6 +95,14 @@ def _worker_threads(_):
 
     import numba
     return numba.get_num_threads(), os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+def test_jobs_is_a_core_budget_shared_by_the_workers():
+    from inkproof.batch import threads_per_worker
+
+    assert threads_per_worker(1, 1) == 1                  # --jobs 1: one core, whatever the machine
+    assert threads_per_worker(2, 2) == 1 and threads_per_worker(2, 1) == 2   # one file: both cores
+    assert threads_per_worker(8, 3) == 2 and threads_per_worker(3, 8) == 1
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 cores to tell 1 thread from 2")

@@ -192,7 +192,8 @@ def test_flat_normal_map_file_gives_the_same_proof_and_a_wrong_size_is_an_error(
     cv2.imwrite(str(nmap), flat)
     common = [str(examples_dir / "card.tif"), "--env", "office", "--eye", "20,0,500"]
     a, b = tmp_path / "a.png", tmp_path / "b.png"
-    assert run("proof", *common, "-o", str(a))[0] == 0
+    # relief is proofed whole; so is the reference here, else it would take the banded path's device link
+    assert run("proof", *common, "--stream", "never", "-o", str(a))[0] == 0
     assert run("proof", *common, "--normal-map", str(nmap), "-o", str(b))[0] == 0
     assert np.array_equal(np.asarray(Image.open(a)), np.asarray(Image.open(b)))
     small = tmp_path / "small.png"

@@ -195,10 +195,6 @@ class TestFusedCodes:
         assert diff.max() <= FUSED_MAX_CODES and (diff > 0).mean() <= FUSED_MAX_FRACTION
 
 
-def test_should_stream_threshold():
-    assert stream.should_stream((11811, 8350)) and not stream.should_stream((3508, 2480))
-
-
 # --------------------------------------------------------------------------------------------
 # PDF pages: read band by band (inkproof.io.pdf.open_pdf_page), proofed by the same stream_proof
 
@@ -372,23 +368,41 @@ class TestCommandLine:
         assert moved.max() <= 1 and (moved > 0).mean() <= FUSED_MAX_FRACTION
         assert [settings[n]["precision"] for n in runs] == ["exact", "link", "exact"]
 
-    def test_auto_decides_from_the_page_size_before_drawing(self, tmp_path, gold_pdf):
-        """``--stream auto`` streams a PDF page from ``STREAM_MIN_PX`` on, the threshold TIFFs use, measured
-        on the shown box (``pdf_page_shape``, nothing drawn): page 2 (200 × 100 pt) at 2300 dpi is
-        6389 × 3194 px = 20.4 Mpx, below; at 3700 dpi 38.2 Mpx, above. A small page is proofed whole."""
+    def test_auto_bands_every_page_it_can_and_always_refuses_what_it_cannot(self, tmp_path, gold_pdf,
+                                                                              examples_dir):
+        """``--stream auto`` bands a small PDF page and a small TIFF too (the banded path is the faster
+        one, ``commands.proof_page``); relief (``--normal-map``) and a job that is not a TIFF or PDF
+        are proofed whole; ``--stream always`` refuses both in one line instead."""
         import io
 
+        import cv2
+
         from inkproof.cli import main
-        from inkproof.io.pdf import pdf_page_shape, read_pdf
         from inkproof.output import read_settings
 
-        assert pdf_page_shape(gold_pdf, dpi=100) == read_pdf(gold_pdf, dpi=100)[0].shape
-        shape = pdf_page_shape(gold_pdf, dpi=2300, page=2)
-        assert shape == (3194, 6389) and not stream.should_stream(shape)
-        assert stream.should_stream(pdf_page_shape(gold_pdf, dpi=3700, page=2))
-        out, target = io.StringIO(), tmp_path / "auto.png"
-        assert main(["proof", str(gold_pdf), "--dpi", "36", "--page", "2", "-o", str(target)], stdout=out) == 0
-        assert "bands" not in out.getvalue() and "streamed" not in read_settings(target)
+        def proof(*args):
+            out, err = io.StringIO(), io.StringIO()
+            code = main(["proof", *args], stdout=out, stderr=err)
+            return code, out.getvalue(), err.getvalue()
+
+        for job in ([str(gold_pdf), "--dpi", "36", "--page", "2"], [str(examples_dir / "card.tif")]):
+            target = tmp_path / "auto.png"
+            code, out, err = proof(*job, "-o", str(target))
+            assert code == 0 and " bands," in out, err
+            assert read_settings(target)["streamed"] is True
+        flat = np.zeros((650, 1004, 3), np.uint8)
+        flat[...] = (255, 128, 128)
+        cv2.imwrite(str(tmp_path / "flat.png"), flat)
+        relief = [str(examples_dir / "card.tif"), "--normal-map", str(tmp_path / "flat.png")]
+        code, out, err = proof(*relief, "-o", str(tmp_path / "relief.png"))
+        assert code == 0 and " bands," not in out and "streamed" not in read_settings(tmp_path / "relief.png"), err
+        code, out, err = proof(*relief, "--stream", "always", "-o", str(tmp_path / "refused.png"))
+        assert code == 2 and "--stream always cannot be combined with --normal-map" in err
+        assert len(err.strip().splitlines()) == 1 and not (tmp_path / "refused.png").exists()
+        not_tiff = tmp_path / "plate.png"
+        cv2.imwrite(str(not_tiff), flat)
+        code, out, err = proof(str(not_tiff), "--stream", "always", "-o", str(tmp_path / "refused.png"))
+        assert code == 2 and "band by band" in err and str(not_tiff) in err
 
 
 #: Peak resident memory allowed for a B1 sheet at 300 dpi (the issue's budget: 1 GB).
