@@ -16,14 +16,18 @@ Measured in this run, nothing copied:
    ``render_view`` → ``finish``).
 2. B1 at 300 dpi (8350 × 11811 px ≈ 98.6 Mpx, CMYK + Gold), generated on disk strip by strip, then
    proofed in a subprocess: its peak RSS (VmHWM) — the full sheet, in ``--quick`` too.
-3. ``inkproof.batch.run_batch`` on the same 16 jobs (A5 pages at 300 dpi; A6 in ``--quick``) with
-   1 and with 2 workers, after an untimed one-job batch (it starts the forkserver and warms numba's
-   on-disk kernel cache for both timings); each worker still pays its own start (kernel loads,
-   per-process tables), as in a real ``inkproof batch``. The two alternate, best of 2 each (3 in
-   full mode): another process on the 2 cores slows the 2-worker run most. The headline
-   ``batch_speedup_2_workers`` is the throughput ratio (jobs per second in a running batch: the
-   jobs past the first ``BATCH_HEAD_JOBS`` over the time they add); ``batch_wall_speedup_2_workers``
-   is the ratio of the 16-job wall times, fixed costs included.
+3. ``inkproof.batch.run_batch`` on the same 16 jobs (A5 pages at 300 dpi; A6 in ``--quick``) as
+   ``inkproof batch --jobs 1`` (one worker on one core) and ``--jobs 2`` (two workers, one core
+   each), and a third way the CLI does not offer for many files: one worker whose kernels run on
+   both cores (``run_batch(threads=2)``), to show what threads alone give. After an untimed
+   one-job batch (it starts the forkserver and warms numba's on-disk kernel cache for every timing);
+   each worker still pays its own start (kernel loads, per-process tables), as in a real ``inkproof
+   batch``. The three alternate, best of 3 each: another process on the 2 cores slows the
+   2-worker run most. The headline ``batch_speedup_2_workers`` is the throughput ratio ``--jobs 2``
+   over ``--jobs 1`` (jobs per second in a running batch: the jobs past the first
+   ``BATCH_HEAD_JOBS`` over the time they add); ``batch_speedup_2_workers_over_threads`` is the same
+   against the one worker on two threads; ``batch_wall_speedup_2_workers`` is the ratio of the
+   16-job wall times, fixed costs included.
 
 Writes ``results/jobs_throughput.csv`` (metric, value, unit) and ``results/jobs_throughput.png``
 (the A4 timings against LittleCMS, the batch timings), and prints one JSON object as its last line,
@@ -52,8 +56,8 @@ A4_PX = (3508, 2480)          # H, W at 300 dpi (210 × 297 mm)
 B1_PX = (11811, 8350)         # 707 × 1000 mm at 300 dpi
 ROWS_PER_STRIP = 64
 INK_NAMES = "Cyan\0Magenta\0Yellow\0Black\0Gold\0"
-#: Jobs in the batch timing: enough that each worker's own start (≈ 0.65 s: numba kernel loads, the
-#: DFG table) is a small share of its work, as in a real batch (A5 pages; A6 in --quick).
+#: Jobs in the batch timing: enough that each worker's own start (≈ 0.25 s: numba kernel loads, the
+#: device link, the DFG table) is a small share of its work, as in a real batch (A5 pages; A6 in --quick).
 BATCH_JOBS = 16
 BATCH_JOBS_QUICK = 16
 #: The throughput is measured as the extra jobs per extra second between a batch of these many
@@ -217,14 +221,16 @@ def proof_in_subprocess(job: Path, out: Path) -> dict:
     return {"seconds": float(dt), "peak_rss_bytes": int(hwm), "bands": int(bands), "metal": float(metal)}
 
 
-def batch_seconds(source: Path, out: Path, workers: int) -> float:
-    """Wall time of ``run_batch`` over ``source`` (a folder or one job) with ``workers``, all proofed."""
+def batch_seconds(source: Path, out: Path, workers: int, threads: int | None = None) -> float:
+    """Wall time of ``run_batch`` over ``source`` (a folder or one job) with ``workers`` cores (and
+    ``threads`` per worker, else the batch's own share), all proofed."""
     from inkproof.batch import run_batch
     from inkproof.cli import PROOF_DEFAULTS
 
     opts = {**PROOF_DEFAULTS, "env": "studio"}
     t0 = time.perf_counter()
-    rows, failed = run_batch([str(source)], str(out), opts, jobs=workers, force=True, suffix=".png")
+    rows, failed = run_batch([str(source)], str(out), opts, jobs=workers, force=True, suffix=".png",
+                             threads=threads)
     dt = time.perf_counter() - t0
     if failed:
         raise RuntimeError(f"batch failed: {[r.error for r in rows if r.status == 'error']}")
@@ -255,13 +261,14 @@ def chart(res: dict, path: Path) -> None:
     ax.set_xscale("log")
     ax.set_xlim(0.1, 4 * max(ratios))
     ax.set_xlabel("A4 300 dpi, time / LittleCMS time (dashed: 1.5×)", fontsize=9)
-    w = [res["batch_1_worker_s"], res["batch_2_workers_s"]]
-    bx.bar([0, 1], w, color=["C0", "C1"])
-    bx.set_xticks([0, 1], ["1 worker", "2 workers"])
+    w = [res["batch_1_worker_s"], res["batch_1_worker_2_threads_s"], res["batch_2_workers_s"]]
+    bx.bar([0, 1, 2], w, color=["C0", "C2", "C1"])
+    bx.set_xticks([0, 1, 2], ["--jobs 1", "1 worker,\n2 threads", "--jobs 2"], fontsize=8)
     bx.set_ylabel("seconds", fontsize=9)
     bx.set_title(f'batch of {res["batch_jobs"]} × {res["batch_job_mpx"]:.1f} Mpx:\n'
-                 f'throughput {res["batch_speedup_2_workers"]:.2f}× with 2 workers '
-                 f'(wall {res["batch_wall_speedup_2_workers"]:.2f}×)', fontsize=9)
+                 f'--jobs 2: {res["batch_speedup_2_workers"]:.2f}× the throughput of --jobs 1\n'
+                 f'(wall {res["batch_wall_speedup_2_workers"]:.2f}×; '
+                 f'{res["batch_speedup_2_workers_over_threads"]:.2f}× one worker on 2 threads)', fontsize=8)
     fig.suptitle(f'inkproof jobs ({res["cpus"]} CPUs, load {res["load_avg_1min_before"]:.1f} → '
                  f'{res["load_avg_1min_after"]:.1f}{", --quick" if res["quick"] else ""})', fontsize=10)
     fig.tight_layout()
@@ -341,22 +348,24 @@ def main(argv=None) -> int:
             head.mkdir(exist_ok=True)
             for i in range(BATCH_HEAD_JOBS):
                 os.link(folder / f"job{i}.tif", head / f"job{i}.tif")
-            t1 = t2 = h1 = h2 = np.inf
-            for _ in range(2 if args.quick else 3):            # alternating, best of each
-                t1 = min(t1, batch_seconds(folder, work / "batch-out-1", 1))
-                t2 = min(t2, batch_seconds(folder, work / "batch-out-2", 2))
-                h1 = min(h1, batch_seconds(head, work / "batch-head-1", 1))
-                h2 = min(h2, batch_seconds(head, work / "batch-head-2", 2))
+            configs = {"1_worker": (1, None), "2_workers": (2, None), "1_worker_2_threads": (1, 2)}
+            full = {k: np.inf for k in configs}
+            part = {k: np.inf for k in configs}
+            for _ in range(3):                                  # alternating, best of each
+                for name, (workers, threads) in configs.items():
+                    full[name] = min(full[name], batch_seconds(folder, work / f"batch-out-{name}", workers, threads))
+                    part[name] = min(part[name], batch_seconds(head, work / f"batch-head-{name}", workers, threads))
             res["batch_jobs"], res["batch_job_mpx"] = n_jobs, size[0] * size[1] / 1e6
-            res["batch_1_worker_s"], res["batch_2_workers_s"] = t1, t2
-            res[f"batch_{BATCH_HEAD_JOBS}_jobs_1_worker_s"] = h1
-            res[f"batch_{BATCH_HEAD_JOBS}_jobs_2_workers_s"] = h2
-            # throughput: the jobs beyond the first BATCH_HEAD_JOBS per second of the time they add
-            # (the pool's start and the last job's wait for its partner cancel out of the difference)
-            res["batch_jobs_per_s_1_worker"] = (n_jobs - BATCH_HEAD_JOBS) / (t1 - h1)
-            res["batch_jobs_per_s_2_workers"] = (n_jobs - BATCH_HEAD_JOBS) / (t2 - h2)
+            for name in configs:
+                res[f"batch_{name}_s"] = full[name]
+                res[f"batch_{BATCH_HEAD_JOBS}_jobs_{name}_s"] = part[name]
+                # throughput: the jobs beyond the first BATCH_HEAD_JOBS per second of the time they add
+                # (the pool's start and the last job's wait for its partner cancel out of the difference)
+                res[f"batch_jobs_per_s_{name}"] = (n_jobs - BATCH_HEAD_JOBS) / (full[name] - part[name])
             res["batch_speedup_2_workers"] = res["batch_jobs_per_s_2_workers"] / res["batch_jobs_per_s_1_worker"]
-            res["batch_wall_speedup_2_workers"] = t1 / t2
+            res["batch_speedup_2_workers_over_threads"] = (res["batch_jobs_per_s_2_workers"]
+                                                           / res["batch_jobs_per_s_1_worker_2_threads"])
+            res["batch_wall_speedup_2_workers"] = full["1_worker"] / full["2_workers"]
             stage("batch")
             res["stages_s"] = stages
             bar.update(task, advance=1, description="done")
