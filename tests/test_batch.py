@@ -82,6 +82,31 @@ def test_batch_proofs_each_page_as_proof_does_banded_with_the_same_pixels(tmp_pa
     assert batch_settings == proof_settings and proof_settings["streamed"] is True
 
 
+def test_every_page_of_a_pdf_is_a_row_and_a_proof_like_proof_page_n(tmp_path):
+    """Three pages (Gold; Silber on a smaller page; CMYK only) → NAME-p1…p3.png, one row each with
+    that page's inks, each page the pixels of ``inkproof proof --page N`` of it."""
+    import numpy as np
+    from PIL import Image
+
+    pdf = pytest.importorskip("test_io_pdf", reason="PDF input needs PyMuPDF")
+    b = pdf.PdfBuilder()
+    b.page("q /S cs 1 scn 10 10 50 50 re f Q", colorspaces={"S": pdf.separation("Gold")}, media=(0, 0, 100, 100))
+    b.page("q /S cs 0.5 scn 10 10 30 30 re f Q", colorspaces={"S": pdf.separation("Silber")}, media=(0, 0, 80, 60))
+    b.page("q 0 0 1 0 k 20 20 50 50 re f Q", media=(0, 0, 100, 100))
+    src = b.write(tmp_path / "multi.pdf")
+    out = tmp_path / "out"
+    code, stdout, err = run("batch", str(src), "-o", str(out), "--env", "studio", "--dpi", "72")
+    assert code == 0 and "3 proofed" in stdout, err
+    rows = json.loads((out / "batch.json").read_text())["rows"]
+    assert [(r["page"], r["status"], r["output"].split("/")[-1]) for r in rows] == [
+        (1, "ok", "multi-p1.png"), (2, "ok", "multi-p2.png"), (3, "ok", "multi-p3.png")]
+    assert "Gold" in rows[0]["inks"] and "Silber" in rows[1]["inks"]
+    assert not {"Gold", "Silber"} & set(rows[2]["inks"])
+    single = tmp_path / "p2.png"
+    assert run("proof", str(src), "--page", "2", "--env", "studio", "--dpi", "72", "-o", str(single))[0] == 0
+    assert np.array_equal(np.asarray(Image.open(single)), np.asarray(Image.open(out / "multi-p2.png")))
+
+
 def test_glob_inputs_and_no_match_is_a_usage_error(tmp_path, examples_dir):
     shutil.copy(examples_dir / "card.tif", tmp_path / "a.tif")
     code, stdout, _ = run("batch", str(tmp_path / "*.tif"), "-o", str(tmp_path / "o"), "--env", "studio", "--jobs", "1")
