@@ -420,8 +420,10 @@ def _after_clut(lut: Lut, y: np.ndarray) -> np.ndarray:
 # ``_kernel`` is plain Python at module level; ``_numba_kernel`` compiles it on first use (numba is
 # imported only then) with ``cache=True``, so later processes load the machine code from
 # __pycache__ instead of compiling for ~5 s. Numba caches module-level functions only, not closures,
-# hence the helpers are written out inline and ``_prange`` is rebound to ``numba.prange`` before
-# compiling (numba resolves globals when it compiles).
+# hence the steps the kernels share (``_cell``, ``_clut_sum``, ``_b_curves``) are module-level too,
+# rebound to inlined numba functions, and ``_prange`` to ``numba.prange``, before compiling (numba
+# resolves globals when it compiles). Inlined, each kernel runs the same float32 operations in the
+# same order as when they were written out in it: the same bits.
 
 _NUMBA_STATE: dict = {}
 _NUMBA_LOCK = threading.Lock()
@@ -442,7 +444,7 @@ def numba_available() -> bool:
 
 
 def _numba_kernel():
-    global _prange
+    global _prange, _cell, _clut_sum, _b_curves
     with _NUMBA_LOCK:
         if "kernel" not in _NUMBA_STATE:
             try:
@@ -451,8 +453,63 @@ def _numba_kernel():
                 _NUMBA_STATE["kernel"] = None
             else:
                 _prange = numba.prange
+                inline = numba.njit(inline="always", cache=True)
+                _cell, _clut_sum, _b_curves = inline(_cell), inline(_clut_sum), inline(_b_curves)
                 _NUMBA_STATE["kernel"] = numba.njit(parallel=True, cache=True)(_kernel)
         return _NUMBA_STATE["kernel"]
+
+
+def _cell(t, k, a_tab, a_len, grid):
+    """Input ``k`` at coverage ``t`` (clipped to [0, 1]) through its tabulated A curve
+    (``_table_interp``) into the CLUT grid: (fraction in the cell, float32; the cell's lower node)."""
+    t = min(max(t, np.float32(0.0)), np.float32(1.0))
+    size = a_len[k]
+    pos = t * np.float32(size - 1)
+    i = min(np.int64(pos), size - 2)
+    lo = a_tab[k, i]
+    t = lo + (pos - np.float32(i)) * (a_tab[k, i + 1] - lo)
+    pos = t * np.float32(grid[k] - 1)
+    i = min(np.int64(pos), grid[k] - 2)
+    return pos - np.float32(i), i
+
+
+def _clut_sum(fr, base, n_in, strides, clut, w, off):
+    """Multilinear CLUT output (3 float32) of the cell at flat node ``base`` with fractions ``fr``:
+    corner c — its bits, most significant first, pick the lower (0) or upper (1) node of inputs
+    0, 1, … — has weight ((g0 · g1) · g2) · …, g_k = 1 − fr[k] or fr[k], built input by input into
+    the scratch ``w``, ``off`` (2^n_in long) and summed in corner order (``_clut_multilinear``)."""
+    one = np.float32(1.0)
+    w[0] = one - fr[0]
+    w[1] = fr[0]
+    off[0] = base
+    off[1] = base + strides[0]
+    count = 2
+    for k in range(1, n_in):
+        for j in range(count - 1, -1, -1):
+            wj = w[j]
+            oj = off[j]
+            w[2 * j + 1] = wj * fr[k]
+            w[2 * j] = wj * (one - fr[k])
+            off[2 * j + 1] = oj + strides[k]
+            off[2 * j] = oj
+        count *= 2
+    acc0 = acc1 = acc2 = np.float32(0.0)
+    for c in range(1 << n_in):
+        acc0 += w[c] * clut[off[c], 0]
+        acc1 += w[c] * clut[off[c], 1]
+        acc2 += w[c] * clut[off[c], 2]
+    return acc0, acc1, acc2
+
+
+def _b_curves(v, b_tab, b_len):
+    """The three tabulated B curves on ``v`` (3 float32, clipped to [0, 1]) in place."""
+    for o in range(3):
+        t = min(max(v[o], np.float32(0.0)), np.float32(1.0))
+        size = b_len[o]
+        pos = t * np.float32(size - 1)
+        i = min(np.int64(pos), size - 2)
+        lo = b_tab[o, i]
+        v[o] = lo + (pos - np.float32(i)) * (b_tab[o, i + 1] - lo)
 
 
 def _kernel(x, a_tab, a_len, clut, grid, strides, b_tab, b_len, mode, pcs_scale, absolute, m, out):
@@ -461,9 +518,8 @@ def _kernel(x, a_tab, a_len, clut, grid, strides, b_tab, b_len, mode, pcs_scale,
     1 and 2 relative CIELAB, or absolute (XYZ times m) when ``absolute``. NaN in → NaN out.
     The arithmetic of _table_interp, _clut_multilinear, _pcs_to_lab_relative, lab_to_xyz_d50 and
     xyz_d50_to_lab, in float32; for a diagonal m the cube-root branch uses f(s·t) = s^(1/3)·f(t)."""
-    one, zero = np.float32(1.0), np.float32(0.0)
+    zero = np.float32(0.0)
     n, n_in = x.shape
-    n_corner = 1 << n_in
     diagonal = (m[0, 1] == 0 and m[0, 2] == 0 and m[1, 0] == 0 and m[1, 2] == 0
                 and m[2, 0] == 0 and m[2, 1] == 0)
     s3 = np.empty(3, np.float32)
@@ -485,53 +541,17 @@ def _kernel(x, a_tab, a_len, clut, grid, strides, b_tab, b_len, mode, pcs_scale,
                 if t != t:
                     nan = True
                     t = zero
-                t = min(max(t, zero), one)
-                size = a_len[k]
-                pos = t * np.float32(size - 1)
-                i = min(np.int64(pos), size - 2)
-                lo = a_tab[k, i]
-                t = lo + (pos - np.float32(i)) * (a_tab[k, i + 1] - lo)
-                pos = t * np.float32(grid[k] - 1)
-                i = min(np.int64(pos), grid[k] - 2)
-                fr[k] = pos - np.float32(i)
+                fr[k], i = _cell(t, k, a_tab, a_len, grid)
                 base += i * strides[k]
             if nan:
                 out[p, 0] = out[p, 1] = out[p, 2] = np.nan
                 continue
-            # corner c — its bits, most significant first, pick the lower (0) or upper (1) node of
-            # inputs 0, 1, … — has weight ((g0 · g1) · g2) · …, g_k = 1 − fr[k] or fr[k]: built input
-            # by input as in _fused_kernel, the same products summed in the same corner order, so
-            # the two kernels give the same bits
-            w[0] = one - fr[0]
-            w[1] = fr[0]
-            off[0] = base
-            off[1] = base + strides[0]
-            count = 2
-            for k in range(1, n_in):
-                for j in range(count - 1, -1, -1):
-                    wj = w[j]
-                    oj = off[j]
-                    w[2 * j + 1] = wj * fr[k]
-                    w[2 * j] = wj * (one - fr[k])
-                    off[2 * j + 1] = oj + strides[k]
-                    off[2 * j] = oj
-                count *= 2
-            acc0 = acc1 = acc2 = zero
-            for c in range(n_corner):
-                acc0 += w[c] * clut[off[c], 0]
-                acc1 += w[c] * clut[off[c], 1]
-                acc2 += w[c] * clut[off[c], 2]
+            acc0, acc1, acc2 = _clut_sum(fr, base, n_in, strides, clut, w, off)
             if mode == 0:
                 out[p, 0], out[p, 1], out[p, 2] = acc0, acc1, acc2
                 continue
             v[0], v[1], v[2] = acc0, acc1, acc2
-            for o in range(3):
-                t = min(max(v[o], zero), one)
-                size = b_len[o]
-                pos = t * np.float32(size - 1)
-                i = min(np.int64(pos), size - 2)
-                lo = b_tab[o, i]
-                v[o] = lo + (pos - np.float32(i)) * (b_tab[o, i + 1] - lo)
+            _b_curves(v, b_tab, b_len)
             if mode == 1:
                 lab_l = v[0] * (pcs_scale * np.float32(100.0))
                 lab_a = v[1] * (pcs_scale * np.float32(255.0)) - np.float32(128.0)
@@ -1086,45 +1106,11 @@ def _fused_kernel(samples, channels, inv_max, select, a_tab, a_len, clut, grid, 
                 continue
             base = 0
             for k in range(n_in):
-                t = np.float32(samples[p, channels[k]]) * inv_max   # io.tiff._coverage
-                t = min(max(t, zero), one)
-                size = a_len[k]
-                pos = t * np.float32(size - 1)
-                i = min(np.int64(pos), size - 2)
-                lo = a_tab[k, i]
-                t = lo + (pos - np.float32(i)) * (a_tab[k, i + 1] - lo)
-                pos = t * np.float32(grid[k] - 1)
-                i = min(np.int64(pos), grid[k] - 2)
-                fr[k] = pos - np.float32(i)
+                fr[k], i = _cell(np.float32(samples[p, channels[k]]) * inv_max,   # io.tiff._coverage
+                                 k, a_tab, a_len, grid)
                 base += i * strides[k]
-            # corner weights: w[c] = ((g0 · g1) · g2) · g3, the same products as _kernel's loop
-            w[0] = one - fr[0]
-            w[1] = fr[0]
-            off[0] = base
-            off[1] = base + strides[0]
-            count = 2
-            for k in range(1, n_in):
-                for j in range(count - 1, -1, -1):
-                    wj = w[j]
-                    oj = off[j]
-                    w[2 * j + 1] = wj * fr[k]
-                    w[2 * j] = wj * (one - fr[k])
-                    off[2 * j + 1] = oj + strides[k]
-                    off[2 * j] = oj
-                count *= 2
-            acc0 = acc1 = acc2 = zero
-            for c in range(16):
-                acc0 += w[c] * clut[off[c], 0]
-                acc1 += w[c] * clut[off[c], 1]
-                acc2 += w[c] * clut[off[c], 2]
-            v[0], v[1], v[2] = acc0, acc1, acc2
-            for o in range(3):
-                t = min(max(v[o], zero), one)
-                size = b_len[o]
-                pos = t * np.float32(size - 1)
-                i = min(np.int64(pos), size - 2)
-                lo = b_tab[o, i]
-                v[o] = lo + (pos - np.float32(i)) * (b_tab[o, i + 1] - lo)
+            v[0], v[1], v[2] = _clut_sum(fr, base, n_in, strides, clut, w, off)   # as _kernel: same bits
+            _b_curves(v, b_tab, b_len)
             have_lab = False
             if mode == 1:
                 lab[0] = v[0] * (pcs_scale * np.float32(100.0))
