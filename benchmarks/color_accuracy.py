@@ -53,6 +53,8 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+
 from inkproof.color import clut, icc  # noqa: E402
 from inkproof.color.cgats import read_cgats  # noqa: E402
 from inkproof.color.clamp import clamp_highlights  # noqa: E402
@@ -360,6 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="time each path once (under a minute)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results", help="output directory")
     args = ap.parse_args(argv)
+    require_matplotlib(__file__)
     repeats = 1 if args.quick else 3
     err = Console(stderr=True)
     out = Console() if sys.stdout.isatty() else Console(width=110)  # no wrapped rows in logs

@@ -53,6 +53,8 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+
 from inkproof.color import icc  # noqa: E402
 from inkproof.color.clamp import clamp_highlights  # noqa: E402
 from inkproof.gloss import dfg, kernel, reference  # noqa: E402
@@ -135,6 +137,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     parser.add_argument("--live-only", nargs=2, type=int, metavar=("FACE", "REPEATS"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    require_matplotlib(__file__)
     if args.live_only:
         face, repeats = args.live_only
         buffer = np.zeros((PAGE_512[0] * PAGE_512[1], 3), np.float32)

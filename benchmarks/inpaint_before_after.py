@@ -44,6 +44,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+
 from inkproof.color.icc import transfer_encode  # noqa: E402
 from inkproof.gloss import shading  # noqa: E402
 from inkproof.gloss.environment import FRAME_FILL_METHODS, environment_from_frame  # noqa: E402
@@ -228,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--picture", type=Path, default=ROOT / "docs" / "inpaint-before-after.png",
                     help="where to write the before/after picture")
     args = ap.parse_args(argv)
+    require_matplotlib(__file__)
     assert set(FILLS) == set(FRAME_FILL_METHODS), "a fill is missing from the comparison"
     frame = frame_bgr()
     repeats = 3 if args.quick else 15

@@ -52,6 +52,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+
 A4_PX = (3508, 2480)          # H, W at 300 dpi (210 × 297 mm)
 B1_PX = (11811, 8350)         # 707 × 1000 mm at 300 dpi
 ROWS_PER_STRIP = 64
@@ -285,6 +287,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     ap.add_argument("--keep", default=None, help="folder for the generated jobs (default: a temp folder)")
     args = ap.parse_args(argv)
+    require_matplotlib(__file__)
     repeat = 5 if args.quick else 7
     console = Console(stderr=True)
     t_start = time.perf_counter()

@@ -206,12 +206,13 @@ def summarise_passes(report: dict) -> dict:
 
 
 def chart(summary: dict, path: Path) -> bool:
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    from _plot import have_matplotlib
+
+    if not have_matplotlib():
         return False
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
     passes = summary.get("pass_ms") or {}
     names = [n for n in passes if n != "frame_forced"]
     fig, ax = plt.subplots(figsize=(7, 3.6))
