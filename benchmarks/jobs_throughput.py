@@ -22,8 +22,8 @@ Measured in this run, nothing copied:
    both cores (``run_batch(threads=2)``), to show what threads alone give. After an untimed
    one-job batch (it starts the forkserver and warms numba's on-disk kernel cache for every timing);
    each worker still pays its own start (kernel loads, per-process tables), as in a real ``inkproof
-   batch``. The three alternate, best of 3 each: another process on the 2 cores slows the
-   2-worker run most. The headline ``batch_speedup_2_workers`` is the throughput ratio ``--jobs 2``
+   batch``. The three alternate, best of ``BATCH_REPEATS`` runs each (half as many for the third):
+   another process on the 2 cores slows the 2-worker run most. The headline ``batch_speedup_2_workers`` is the throughput ratio ``--jobs 2``
    over ``--jobs 1`` (jobs per second in a running batch: the jobs past the first
    ``BATCH_HEAD_JOBS`` over the time they add); ``batch_speedup_2_workers_over_threads`` is the same
    against the one worker on two threads; ``batch_wall_speedup_2_workers`` is the ratio of the
@@ -66,6 +66,11 @@ BATCH_JOBS_QUICK = 16
 #: jobs and the whole batch: fixed costs (the pool's start, each worker's first-use tables, the tail
 #: where one worker waits for the other's last job) cancel out.
 BATCH_HEAD_JOBS = 4
+#: Runs of each batch timing (half as many for the one worker on two threads). The host's other
+#: tenants slow the 2 shared cores by 10–30 % for seconds at a time (the same batch takes 15–20 %
+#: more CPU time, no steal shown), and the 2-worker run, needing both cores, most often: with 3 runs
+#: the speed-up ranged 1.55–2.0 over a day's runs.
+BATCH_REPEATS = 6
 
 
 def job_strip(h: int, w: int, r0: int, *, seed: int = 0, rows: int = ROWS_PER_STRIP) -> np.ndarray:
@@ -351,11 +356,15 @@ def main(argv=None) -> int:
             head.mkdir(exist_ok=True)
             for i in range(BATCH_HEAD_JOBS):
                 os.link(folder / f"job{i}.tif", head / f"job{i}.tif")
-            configs = {"1_worker": (1, None), "2_workers": (2, None), "1_worker_2_threads": (1, 2)}
+            # name: (cores, threads per worker, runs); the headline pair gets the most runs
+            configs = {"1_worker": (1, None, BATCH_REPEATS), "2_workers": (2, None, BATCH_REPEATS),
+                       "1_worker_2_threads": (1, 2, BATCH_REPEATS // 2)}
             full = {k: np.inf for k in configs}
             part = {k: np.inf for k in configs}
-            for _ in range(3):                                  # alternating, best of each
-                for name, (workers, threads) in configs.items():
+            for rep in range(BATCH_REPEATS):                    # alternating, best of each
+                for name, (workers, threads, runs) in configs.items():
+                    if rep >= runs:
+                        continue
                     full[name] = min(full[name], batch_seconds(folder, work / f"batch-out-{name}", workers, threads))
                     part[name] = min(part[name], batch_seconds(head, work / f"batch-head-{name}", workers, threads))
             res["batch_jobs"], res["batch_job_mpx"] = n_jobs, size[0] * size[1] / 1e6
