@@ -8,7 +8,9 @@ A file that raises becomes an error row with its one-line reason; a file that cr
 (a segfault in a backend) breaks the pool, so the pool is rebuilt and every file that was in flight
 is retried alone: the one that breaks it again is the crasher and becomes an error row. The rest
 carry on. A proof whose output already records the same batch key (input path, size and mtime,
-render options, ink library, inkproof version) is skipped unless ``--force``.
+render options and the files they name, ink library, inkproof version) is skipped unless
+``--force``. ``--webcam INDEX`` is one frame for the whole batch, grabbed before the workers start
+(``commands.batch``), not a camera opened by every worker for every page.
 """
 
 from __future__ import annotations
@@ -68,14 +70,26 @@ def expand_inputs(inputs: list[str]) -> list[Path]:
     return unique
 
 
-def batch_key(path: Path, opts: dict, library_digest: str) -> str:
-    """What an output must record to count as up to date for ``path`` rendered with ``opts``."""
+#: Options that may name a file the proof reads besides the job: a file changed in place (a new
+#: webcam frame, an edited press profile) makes every proof out of date, as the job's own file does.
+FILE_OPTIONS = ("webcam", "env", "normal_map", "press", "display")
+
+
+def _stamp(path: Path) -> list:
     try:
         st = path.stat()
-        stamp = [str(path.resolve()), st.st_size, st.st_mtime_ns]
+        return [str(path.resolve()), st.st_size, st.st_mtime_ns]
     except OSError:
-        stamp = [str(path), None, None]
-    text = json.dumps([stamp, opts, library_digest, __version__], sort_keys=True, default=str)
+        return [str(path), None, None]
+
+
+def batch_key(path: Path, opts: dict, library_digest: str) -> str:
+    """What an output must record to count as up to date for ``path`` rendered with ``opts``: the
+    job file's and every option file's (``FILE_OPTIONS``) path, size and mtime, the options, the ink
+    library, the inkproof version."""
+    files = {k: _stamp(Path(str(opts[k]))) for k in FILE_OPTIONS
+             if opts.get(k) is not None and Path(str(opts[k])).is_file()}
+    text = json.dumps([_stamp(path), opts, files, library_digest, __version__], sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 

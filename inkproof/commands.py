@@ -238,6 +238,8 @@ def batch(inputs, output: str, opts: dict, *, jobs, force: bool, suffix: str, st
 
     if opts["sweep"]:
         raise InputError("--sweep is for one job (inkproof proof); batch writes one proof per page")
+    if opts["webcam"] is not None and str(opts["webcam"]).strip().isdigit():
+        opts = {**opts, "webcam": str(batch_webcam_frame(str(opts["webcam"]), Path(output)))}
     rows, failed = run_batch(inputs, output, opts, jobs=jobs, force=force, suffix=suffix, stdout=stdout)
     for r in rows:
         if r.status == "error":
@@ -246,6 +248,31 @@ def batch(inputs, output: str, opts: dict, *, jobs, force: bool, suffix: str, st
     print(f"{output}: {counts['ok']} proofed, {counts['skipped']} up to date, {counts['error']} failed "
           f"(batch.json, batch.csv)", file=stdout)
     return ExitStatus.FAILED if failed else ExitStatus.OK
+
+
+def batch_webcam_frame(camera: str, out_dir: Path) -> Path:
+    """``batch --webcam INDEX``: one frame from the camera, grabbed once, written (atomically) to
+    ``out_dir/batch-webcam.png`` and used by every worker for every page — the whole batch lit by
+    one room, and a record of it beside the proofs. A new grab is a new file, so re-running
+    re-proofs (the batch key stamps option files)."""
+    import cv2
+
+    from inkproof.errors import OutputError
+    from inkproof.io.camera import load_frame
+    from inkproof.output import atomic_write
+
+    frame = load_frame(camera)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / "batch-webcam.png"
+
+    def write(tmp):
+        ok, data = cv2.imencode(".png", frame)
+        if not ok:
+            raise OutputError("cannot encode the webcam frame", target)
+        Path(tmp).write_bytes(data.tobytes())
+
+    atomic_write(target, write)
+    return target
 
 
 def _console(stream):

@@ -107,6 +107,55 @@ def test_every_page_of_a_pdf_is_a_row_and_a_proof_like_proof_page_n(tmp_path):
     assert np.array_equal(np.asarray(Image.open(single)), np.asarray(Image.open(out / "multi-p2.png")))
 
 
+def test_a_changed_webcam_frame_makes_the_proofs_out_of_date(tmp_path, examples_dir):
+    """The batch key stamps the files options name (``batch.FILE_OPTIONS``), not only the job: the
+    same path with another frame in it re-proofs."""
+    src, frame = tmp_path / "card.tif", tmp_path / "room.jpg"
+    shutil.copy(examples_dir / "card.tif", src)
+    shutil.copy(examples_dir / "frames" / "webcam-head-left.jpg", frame)
+    common = [str(src), "-o", str(tmp_path / "out"), "--webcam", str(frame), "--jobs", "1"]
+    assert "1 proofed" in run("batch", *common)[1]
+    assert "1 up to date" in run("batch", *common)[1]
+    shutil.copy(examples_dir / "frames" / "webcam-head-right.jpg", frame)
+    assert "1 proofed" in run("batch", *common)[1]
+
+
+def test_webcam_index_is_one_frame_for_the_whole_batch(tmp_path, examples_dir, monkeypatch):
+    """``--webcam 0``: the parent grabs one frame (the camera is stubbed: no device here) and every
+    worker proofs every job with it, recorded as DIR/batch-webcam.png; a camera that cannot be
+    opened is one line, exit code 2, and nothing written."""
+    import cv2
+
+    from inkproof.errors import DeviceError
+    from inkproof.io import camera
+    from inkproof.output import read_settings
+
+    frame = cv2.imread(str(examples_dir / "frames" / "webcam-head-left.jpg"))
+    grabs = []
+    monkeypatch.setattr(camera, "_grab_camera_frame", lambda index: grabs.append(index) or frame.copy())
+    jobs = tmp_path / "jobs"
+    jobs.mkdir()
+    for name in ("a.tif", "b.tif"):
+        shutil.copy(examples_dir / "card.tif", jobs / name)
+    out = tmp_path / "out"
+    code, stdout, err = run("batch", str(jobs), "-o", str(out), "--webcam", "0", "--jobs", "2")
+    assert code == 0 and "2 proofed" in stdout, err
+    assert grabs == [0]
+    recorded = out / "batch-webcam.png"
+    assert cv2.imread(str(recorded)).shape == frame.shape
+    for name in ("a.png", "b.png"):
+        settings = read_settings(out / name)
+        assert settings["webcam"] == str(recorded) and settings["eye_source"] == "face"
+
+    def no_camera(index):
+        raise DeviceError(f"camera {index} cannot be opened (no such camera, or it is in use)")
+
+    monkeypatch.setattr(camera, "_grab_camera_frame", no_camera)
+    code, _, err = run("batch", str(jobs), "-o", str(tmp_path / "none"), "--webcam", "1")
+    assert code == 2 and "camera 1 cannot be opened" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "none").exists()
+
+
 def test_glob_inputs_and_no_match_is_a_usage_error(tmp_path, examples_dir):
     shutil.copy(examples_dir / "card.tif", tmp_path / "a.tif")
     code, stdout, _ = run("batch", str(tmp_path / "*.tif"), "-o", str(tmp_path / "o"), "--env", "studio", "--jobs", "1")
@@ -128,6 +177,9 @@ def test_jobs_is_a_core_budget_shared_by_the_workers():
     assert threads_per_worker(1, 1) == 1                  # --jobs 1: one core, whatever the machine
     assert threads_per_worker(2, 2) == 1 and threads_per_worker(2, 1) == 2   # one file: both cores
     assert threads_per_worker(8, 3) == 2 and threads_per_worker(3, 8) == 1
+    for bad in ("0", "-2", "two"):
+        code, _, err = run("batch", "x.tif", "-o", "out", "--jobs", bad)
+        assert code == 2 and "--jobs" in err and "1 or more" in err
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 cores to tell 1 thread from 2")
