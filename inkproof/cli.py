@@ -67,6 +67,16 @@ def _sweep_count(text: str) -> int:
     return n
 
 
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a number of cores, 1 or more, got {text!r}")
+    return n
+
+
 def _names(text: str):
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
@@ -134,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("inputs", nargs="+", metavar="INPUT")
     b.add_argument("-o", "--output", required=True, help="output folder")
     b.add_argument("--config", help="TOML file with option defaults")
-    b.add_argument("--jobs", type=int, default=None,
+    b.add_argument("--jobs", type=_jobs, default=None,
                    help="cores to use, as make -j (default: all): N worker processes; fewer files than N "
                         "share the spare cores as threads")
     b.add_argument("--force", action="store_true", help="redo proofs that are up to date")
@@ -150,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--inks", action="append", default=[], metavar="FILE", help="extra ink library (TOML)")
     f.add_argument("--display", default="sRGB", metavar="NAME|FILE")
     f.add_argument("--dpi", type=float, default=None, help="check resolution for PDFs (default: the rule set's)")
-    f.add_argument("--jobs", type=int, default=None, help="worker processes for several jobs")
+    f.add_argument("--jobs", type=_jobs, default=None, help="worker processes for several jobs")
     v = sub.add_parser("view", help="live viewer in the browser: the proof follows your head and the room's light")
     v.add_argument("job", help="job file (as for proof)")
     v.add_argument("--config", help="TOML file with option defaults")
