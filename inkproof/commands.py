@@ -96,7 +96,12 @@ def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
         static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
         setup = view_setup(opts, face_size=render.face_size_for(static.gloss))
         return _sweep(static, setup, output, int(opts["sweep"]), extra, stdout=stdout)
-    done = proof_page(job_path, output, opts, extra=extra)
+    from rich.progress import Progress
+
+    with Progress(transient=True, console=_console(stdout)) as bar:   # a B1 sheet takes ~10 s
+        task = bar.add_task("proofing", total=None)
+        done = proof_page(job_path, output, opts, extra=extra,
+                          progress=lambda band, bands: bar.update(task, completed=band, total=bands))
     h, w = done.shape
     bands = "" if done.bands is None else f" in {done.bands} bands"
     print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
@@ -118,7 +123,8 @@ class PageProof:
     eye_source: str
 
 
-def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None) -> PageProof:
+def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None,
+               progress=None) -> PageProof:
     """Page ``opts["page"]`` of a job → one proof file, written atomically: the one path ``proof`` and
     every ``batch`` worker take.
 
@@ -128,7 +134,7 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     (an A5 page at 300 dpi: 0.28 s against 0.54 s whole, ``benchmarks/jobs_throughput.py``). Proofed
     whole: other jobs (tiled or rotated TIFFs, plate sets, RIP plates), ``--normal-map`` (relief
     needs the page), ``--stream never``. ``--stream always`` refuses a job that cannot be banded
-    instead of holding it whole."""
+    instead of holding it whole. ``progress(done, total)``: after each band, as ``stream_proof``."""
     from inkproof import render, stream
     from inkproof.io import read_job
 
@@ -144,7 +150,8 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
                     setup = view_setup(opts, face_size=stream.face_size_for_inks(source.names, settings))
                     result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
                                                  eye_mm=setup.eye_mm, eye_source=setup.eye_source,
-                                                 bits=int(opts["bits"]), extra={**extra, "streamed": True})
+                                                 bits=int(opts["bits"]), extra={**extra, "streamed": True},
+                                                 progress=progress)
                 return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
                                  setup.eye_mm, setup.eye_source)
     job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],

@@ -547,7 +547,7 @@ def stream_proof(job: str | Path | BandSource, output: str | Path, *,
     ``timeout`` for a PDF) and closed when done. ``environment``: an ``Environment``, or a callable
     ``face_size → Environment`` (called once with ``face_size_for_inks``, as the CLI builds it with
     ``render.face_size_for``). ``eye_mm``: fixed for the page. ``extra``: more settings to record (as
-    ``commands.render_to_file``). ``progress(done, total)`` after each band (rows). Writes what
+    ``commands.render_to_file``). ``progress(band, bands)`` after each band is written. Writes what
     ``commands.render_to_file`` writes for the same job and options: the same pixels
     (tests/test_stream.py states the tolerance), ICC profile and settings.
     """

@@ -106,6 +106,13 @@ class TestStreamProof:
             else:
                 assert diff.max() == 0
 
+    def test_progress_is_called_after_every_band_with_the_band_count(self, tmp_path):
+        job = make_job(tmp_path / "job.tif")                       # 301 rows, strips of 16
+        calls = []
+        result = stream.stream_proof(job, tmp_path / "p.png", environment=_env, eye_mm=EYE, band_px=257 * 48,
+                                     progress=lambda band, bands: calls.append((band, bands)))
+        assert result.bands == 7 and calls == [(b, 7) for b in range(1, 8)]
+
     def test_sixteen_bit_tiff(self, tmp_path):
         job = make_job(tmp_path / "job.tif", h=120, w=90)
         whole_page(job, tmp_path / "whole.tif", bits=16)
