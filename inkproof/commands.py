@@ -96,14 +96,12 @@ def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
         static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
         setup = view_setup(opts, face_size=render.face_size_for(static.gloss))
         return _sweep(static, setup, output, int(opts["sweep"]), extra, stdout=stdout)
-    from rich.progress import Progress
-
-    with Progress(transient=True, console=_console(stdout)) as bar:   # a B1 sheet takes ~10 s
+    with _progress_bar(stdout) as bar:   # a B1 sheet takes ~10 s
         task = bar.add_task("proofing", total=None)
         done = proof_page(job_path, output, opts, extra=extra,
                           progress=lambda band, bands: bar.update(task, completed=band, total=bands))
     h, w = done.shape
-    bands = "" if done.bands is None else f" in {done.bands} bands"
+    bands = "" if done.bands is None else f" in {done.bands} band{'' if done.bands == 1 else 's'}"
     print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
           f"metallic {100 * done.metallic_fraction:.1f} % of the page, eye "
           f"({', '.join(f'{v:.0f}' for v in done.eye_mm)}) mm [{done.eye_source}]", file=stdout)
@@ -216,15 +214,13 @@ def render_settings(opts: dict):
 def _sweep(static, setup: ViewSetup, output: str, n: int, extra: dict, *, stdout) -> int:
     """Render ``n`` views along a left-to-right head path through the eye, write the animation and a
     contact sheet beside it."""
-    from rich.progress import Progress
-
     from inkproof import sweep
     from inkproof.color.icc import display_profile
     from inkproof.output import write_animation, write_image
 
     eyes = sweep.sweep_eyes(n, setup.eye_mm)
     frames = []
-    with Progress(transient=True, console=_console(stdout)) as bar:
+    with _progress_bar(stdout) as bar:
         task = bar.add_task(f"{n} views", total=n)
         for frame in sweep.render_sweep(static, setup.environment, eyes, progress=lambda i: bar.update(task, completed=i)):
             frames.append(frame)
@@ -280,6 +276,15 @@ def batch_webcam_frame(camera: str, out_dir: Path) -> Path:
 
     atomic_write(target, write)
     return target
+
+
+def _progress_bar(stdout):
+    """A transient rich progress bar on ``stdout`` when it is a terminal; nothing otherwise (the
+    one-line report stays the first line a script reads)."""
+    from rich.progress import Progress
+
+    console = _console(stdout)
+    return Progress(transient=True, console=console, disable=not console.is_terminal)
 
 
 def _console(stream):

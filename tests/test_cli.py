@@ -3,6 +3,7 @@
 
 import io
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -225,7 +226,7 @@ def test_streamed_proof_matches_the_whole_page_proof(tmp_path, examples_dir):
     whole, banded = tmp_path / "whole.png", tmp_path / "banded.png"
     assert run("proof", *common, "--stream", "never", "-o", str(whole))[0] == 0
     code, out, err = run("proof", *common, "--stream", "always", "-o", str(banded))
-    assert code == 0 and "bands" in out, err
+    assert code == 0 and re.search(r" in \d+ bands?,", out), err
     a, b = np.asarray(Image.open(whole)).astype(int), np.asarray(Image.open(banded)).astype(int)
     # the band path's fused CMYK kernel may differ by one code value on a few pixels (tests/test_stream.py)
     assert np.abs(a - b).max() <= 1 and np.mean(a != b) < 1e-3

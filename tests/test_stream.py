@@ -1,6 +1,7 @@
 """``inkproof.stream``: the band-wise proof equals the whole-page proof, reading strips, writing scanlines."""
 
 import os
+import re
 import shutil
 
 import numpy as np
@@ -341,7 +342,7 @@ class TestCommandLine:
         for mode, target in (("never", whole), ("always", banded)):
             out, err = io.StringIO(), io.StringIO()
             assert main(["proof", *common, "--stream", mode, "-o", str(target)], stdout=out, stderr=err) == 0, err
-            assert ("bands" in out.getvalue()) == (mode == "always")
+            assert bool(re.search(r" in \d+ bands?,", out.getvalue())) == (mode == "always")
         a, b = np.asarray(Image.open(whole)).astype(int), np.asarray(Image.open(banded)).astype(int)
         diff = np.abs(a - b).max(-1)
         assert diff.max() <= LINK_MAX_CODES
@@ -394,14 +395,14 @@ class TestCommandLine:
         for job in ([str(gold_pdf), "--dpi", "36", "--page", "2"], [str(examples_dir / "card.tif")]):
             target = tmp_path / "auto.png"
             code, out, err = proof(*job, "-o", str(target))
-            assert code == 0 and " bands," in out, err
+            assert code == 0 and re.search(r" in \d+ bands?,", out), err
             assert read_settings(target)["streamed"] is True
         flat = np.zeros((650, 1004, 3), np.uint8)
         flat[...] = (255, 128, 128)
         cv2.imwrite(str(tmp_path / "flat.png"), flat)
         relief = [str(examples_dir / "card.tif"), "--normal-map", str(tmp_path / "flat.png")]
         code, out, err = proof(*relief, "-o", str(tmp_path / "relief.png"))
-        assert code == 0 and " bands," not in out and "streamed" not in read_settings(tmp_path / "relief.png"), err
+        assert code == 0 and not re.search(r" in \d+ bands?,", out) and "streamed" not in read_settings(tmp_path / "relief.png"), err
         code, out, err = proof(*relief, "--stream", "always", "-o", str(tmp_path / "refused.png"))
         assert code == 2 and "--stream always cannot be combined with --normal-map" in err
         assert len(err.strip().splitlines()) == 1 and not (tmp_path / "refused.png").exists()
