@@ -132,7 +132,7 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     (an A5 page at 300 dpi: 0.28 s against 0.54 s whole, ``benchmarks/jobs_throughput.py``). Proofed
     whole: other jobs (tiled or rotated TIFFs, plate sets, RIP plates), ``--normal-map`` (relief
     needs the page), ``--stream never``. ``--stream always`` refuses a job that cannot be banded
-    instead of holding it whole. ``progress(done, total)``: after each band, as ``stream_proof``."""
+    instead of holding it whole. ``progress(band, bands)``: after each band, as ``stream_proof``."""
     from inkproof import render, stream
     from inkproof.io import read_job
 
@@ -178,7 +178,9 @@ def band_source(job_path: str | Path, opts: dict, *, strict: bool = False):
 
     path = Path(job_path)
     if not path.is_file():
-        return None
+        if strict and path.is_dir():
+            raise InputError("--stream always: a folder of plates is proofed whole, not band by band", path)
+        return None  # missing: read_job says so
     if stream.is_pdf(path):
         from inkproof.io.pdf import DEFAULT_DPI, pdf_page_shape
 

@@ -410,6 +410,10 @@ class TestCommandLine:
         cv2.imwrite(str(not_tiff), flat)
         code, out, err = proof(str(not_tiff), "--stream", "always", "-o", str(tmp_path / "refused.png"))
         assert code == 2 and "band by band" in err and str(not_tiff) in err
+        plates = tmp_path / "plates"
+        plates.mkdir()
+        code, out, err = proof(str(plates), "--stream", "always", "-o", str(tmp_path / "refused.png"))
+        assert code == 2 and "folder of plates" in err and not (tmp_path / "refused.png").exists()
 
 
 #: Peak resident memory allowed for a B1 sheet at 300 dpi (the issue's budget: 1 GB).
