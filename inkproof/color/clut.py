@@ -459,6 +459,20 @@ def _numba_kernel():
         return _NUMBA_STATE["kernel"]
 
 
+def _compiled(name: str, function):
+    """``function`` (a module-level kernel) compiled by numba on first use, once per process; None
+    without numba. After ``_numba_kernel``, so ``_prange`` and the shared steps are numba's."""
+    have_numba = _numba_kernel() is not None  # takes _NUMBA_LOCK itself (and rebinds the globals)
+    with _NUMBA_LOCK:
+        if name not in _NUMBA_STATE:
+            if not have_numba:
+                _NUMBA_STATE[name] = None
+            else:
+                import numba
+                _NUMBA_STATE[name] = numba.njit(parallel=True, cache=True)(function)
+        return _NUMBA_STATE[name]
+
+
 def _cell(t, k, a_tab, a_len, grid):
     """Input ``k`` at coverage ``t`` (clipped to [0, 1]) through its tabulated A curve
     (``_table_interp``) into the CLUT grid: (fraction in the cell, float32; the cell's lower node)."""
@@ -686,15 +700,7 @@ def _run_colour_kernel(kernel, values: np.ndarray, mode: int, m: np.ndarray | No
 
 
 def _colour_kernel_compiled():
-    have_numba = _numba_kernel() is not None  # takes _NUMBA_LOCK itself (and rebinds _prange)
-    with _NUMBA_LOCK:
-        if "colour" not in _NUMBA_STATE:
-            if not have_numba:
-                _NUMBA_STATE["colour"] = None
-            else:
-                import numba
-                _NUMBA_STATE["colour"] = numba.njit(parallel=True, cache=True)(_colour_kernel)
-        return _NUMBA_STATE["colour"]
+    return _compiled("colour", _colour_kernel)
 
 
 def _colour_kernel(src, mode, m, out):
@@ -1065,19 +1071,8 @@ def float_cmyk_to_lab(cmyk: np.ndarray, profile, *, intent: Intent = "absolute",
 # M/matrix stage) and numba; else ``None`` is returned. ``precision="link"`` (the default): the
 # same chain sampled once on a grid and interpolated (the device link, below).
 
-_FUSED_STATE: dict = {}
-
-
 def _fused_kernel_compiled():
-    have_numba = _numba_kernel() is not None  # takes _NUMBA_LOCK itself (and rebinds _prange)
-    with _NUMBA_LOCK:
-        if "fused" not in _FUSED_STATE:
-            if not have_numba:
-                _FUSED_STATE["fused"] = None
-            else:
-                import numba
-                _FUSED_STATE["fused"] = numba.njit(parallel=True, cache=True)(_fused_kernel)
-        return _FUSED_STATE["fused"]
+    return _compiled("fused", _fused_kernel)
 
 
 def _fused_kernel(samples, channels, inv_max, select, a_tab, a_len, clut, grid, strides, b_tab, b_len, mode,
@@ -1448,15 +1443,7 @@ def _display_linear_from_lab(lab_d50: np.ndarray, display_from_xyz: np.ndarray, 
 
 
 def _link_kernel_compiled():
-    have_numba = _numba_kernel() is not None  # takes _NUMBA_LOCK itself (and rebinds _prange)
-    with _NUMBA_LOCK:
-        if "link" not in _FUSED_STATE:
-            if not have_numba:
-                _FUSED_STATE["link"] = None
-            else:
-                import numba
-                _FUSED_STATE["link"] = numba.njit(parallel=True, cache=True)(_link_kernel)
-        return _FUSED_STATE["link"]
+    return _compiled("link", _link_kernel)
 
 
 def _link_kernel(samples, channels, in_off, in_frac, table, steps, tetra, select, thresholds, code_start,
