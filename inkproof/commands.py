@@ -83,18 +83,13 @@ def render_to_file(static, setup: ViewSetup, output: str | Path, *, bits: int, e
 
 
 def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
-    from inkproof import render
-    from inkproof.io import read_job
     from inkproof.output import ANIMATION_FORMATS, FORMATS, check_writable
 
     check_writable(output, ANIMATION_FORMATS if opts["sweep"] else FORMATS)
     extra = {"webcam": opts["webcam"], "env_option": opts["env"]}
     if opts["sweep"]:
         _check_whole_page(opts)
-        job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
-                       pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]))
-        static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
-        setup = view_setup(opts, face_size=render.face_size_for(static.gloss))
+        _, static, setup = _whole_page(job_path, opts)
         return _sweep(static, setup, output, int(opts["sweep"]), extra, stdout=stdout)
     with _progress_bar(stdout) as bar:   # a B1 sheet takes ~10 s
         task = bar.add_task("proofing", total=None)
@@ -133,8 +128,7 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     whole: other jobs (tiled or rotated TIFFs, plate sets, RIP plates), ``--normal-map`` (relief
     needs the page), ``--stream never``. ``--stream always`` refuses a job that cannot be banded
     instead of holding it whole. ``progress(band, bands)``: after each band, as ``stream_proof``."""
-    from inkproof import render, stream
-    from inkproof.io import read_job
+    from inkproof import stream
 
     extra = dict(extra or {})
     if opts["stream"] != "never":
@@ -152,13 +146,21 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
                                                  progress=progress)
                 return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
                                  setup.eye_mm, setup.eye_source)
-    job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
-                   pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]))
-    static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
-    setup = view_setup(opts, face_size=render.face_size_for(static.gloss))
+    job, static, setup = _whole_page(job_path, opts)
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
                      setup.eye_mm, setup.eye_source)
+
+
+def _whole_page(job_path: str | Path, opts: dict):
+    """Page ``opts["page"]`` read whole: (job, its static layers, the view set-up for them)."""
+    from inkproof import render
+    from inkproof.io import read_job
+
+    job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
+                   pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]))
+    static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
+    return job, static, view_setup(opts, face_size=render.face_size_for(static.gloss))
 
 
 def _check_whole_page(opts: dict) -> None:
