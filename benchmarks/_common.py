@@ -1,4 +1,5 @@
-"""Whether the benchmarks' charts can be drawn, and a one-line reason when they cannot.
+"""What the benchmark scripts share: the best-of timing, and whether their charts can be drawn
+(with a one-line reason when they cannot).
 
 matplotlib comes with the ``bench`` extra. Without it, ``import matplotlib`` may still succeed:
 colour-science puts a ``MagicMock`` in ``sys.modules["matplotlib"]`` for its plotting stubs, and a
@@ -9,8 +10,11 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+import time
 import types
 from pathlib import Path
+
+import numpy as np
 
 INSTALL = "make bench (or pip install -e '.[bench]')"
 
@@ -27,3 +31,14 @@ def require_matplotlib(script: str) -> None:
     """Exit at once, with one line naming the script and the fix, when the charts cannot be drawn."""
     if not have_matplotlib():
         raise SystemExit(f"{Path(script).name}: its chart needs matplotlib: {INSTALL}")
+
+
+def best_of(run, repeat: int) -> float:
+    """Best wall time (s) of ``run()`` over ``repeat`` runs, after one untimed run (builds and caches)."""
+    run()
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - t0)
+    return best

@@ -53,7 +53,7 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+from _common import best_of, require_matplotlib  # noqa: E402  (benchmarks/_common.py)
 
 from inkproof.color import clut, icc  # noqa: E402
 from inkproof.color.cgats import read_cgats  # noqa: E402
@@ -180,16 +180,6 @@ def _de00_chunked(lab: Callable[[slice], np.ndarray], ref: np.ndarray, n: int) -
     return {"de00_mean": float(de.mean()), "de00_p95": float(np.percentile(de, 95)), "de00_max": float(de.max())}
 
 
-def _best(f: Callable[[], object], repeats: int) -> float:
-    f()
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def device_link_sweep(page: np.ndarray, rng: np.random.Generator, quick: bool, progress, task) -> list[dict]:
     """The link per grid and interpolation, the exact kernel and LittleCMS: ΔE00 against the exact
     chain on the A4 page (8-bit) and on random 8-bit CMYK, and Mpx/s on the page."""
@@ -255,7 +245,7 @@ def device_link_sweep(page: np.ndarray, rng: np.random.Generator, quick: bool, p
         row["random_mpx_per_s"] = len(random) / best[id(link)][1] / 1e6
 
     progress.update(task, description="exact fused kernel, LittleCMS")
-    seconds = _best(lambda: clut.cmyk_to_display_codes(
+    seconds = best_of(lambda: clut.cmyk_to_display_codes(
         samples, profile, channels=[0, 1, 2, 3], maxval=255.0, intent="absolute", display_from_xyz=m, xyz_white=white,
         thresholds=thresholds, hue_clamp=True, select=everything, out=out, precision="exact"), LINK_REPEATS)
     row = {"method": "exact_codes", "mpx_per_s": n / seconds / 1e6}
@@ -275,7 +265,7 @@ def device_link_sweep(page: np.ndarray, rng: np.random.Generator, quick: bool, p
         im = Image.frombuffer("CMYK", (len(s), 1), np.ascontiguousarray(s).tobytes(), "raw", "CMYK", 0, 1)
         return np.asarray(ImageCms.applyTransform(im, transform)).reshape(-1, 3)
 
-    seconds = _best(lambda: lcms(samples), LINK_REPEATS)
+    seconds = best_of(lambda: lcms(samples), LINK_REPEATS)
     row = {"method": "lcms8_codes", "mpx_per_s": n / seconds / 1e6}
     for name, (s, ref) in sets.items():
         codes = lcms(s)

@@ -53,7 +53,7 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+from _common import require_matplotlib  # noqa: E402  (benchmarks/_common.py)
 
 from inkproof.color import icc  # noqa: E402
 from inkproof.color.clamp import clamp_highlights  # noqa: E402

@@ -44,7 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+from _common import require_matplotlib  # noqa: E402  (benchmarks/_common.py)
 
 from inkproof.color.icc import transfer_encode  # noqa: E402
 from inkproof.gloss import shading  # noqa: E402

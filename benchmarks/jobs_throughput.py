@@ -52,7 +52,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from _plot import require_matplotlib  # noqa: E402  (benchmarks/_plot.py)
+from _common import best_of, require_matplotlib  # noqa: E402  (benchmarks/_common.py)
 
 A4_PX = (3508, 2480)          # H, W at 300 dpi (210 × 297 mm)
 B1_PX = (11811, 8350)         # 707 × 1000 mm at 300 dpi
@@ -141,17 +141,6 @@ def lcms_seconds(path: Path, repeat: int) -> float:
     t = ImageCms.buildTransform(icc.press_profile("FOGRA39").cms, icc.display_profile("sRGB").cms, "CMYK", "RGB",
                                 renderingIntent=ImageCms.Intent.ABSOLUTE_COLORIMETRIC)
     return best_of(lambda: ImageCms.applyTransform(im, t), repeat)
-
-
-def best_of(run, repeat: int) -> float:
-    """Best wall time of ``run()`` over ``repeat`` runs, after one untimed run (builds and caches)."""
-    run()
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        run()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def stream_compute_seconds(path: Path, repeat: int) -> dict:

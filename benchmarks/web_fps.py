@@ -206,7 +206,7 @@ def summarise_passes(report: dict) -> dict:
 
 
 def chart(summary: dict, path: Path) -> bool:
-    from _plot import have_matplotlib
+    from _common import have_matplotlib
 
     if not have_matplotlib():
         return False
