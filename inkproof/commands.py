@@ -174,7 +174,7 @@ def _check_whole_page(opts: dict) -> None:
 def band_source(job_path: str | Path, opts: dict, *, strict: bool = False):
     """An open band source for page ``opts["page"]`` of the job, or None: the whole-page path reads it
     (or says what is wrong with it). ``strict`` (``--stream always``): an InputError saying why the job
-    cannot be read band by band, instead of None. Cheap: a TIFF's header, a PDF page's boxes."""
+    cannot be read band by band, instead of None."""
     from inkproof import stream
     from inkproof.io.tiff import looks_like_tiff
 
@@ -183,15 +183,8 @@ def band_source(job_path: str | Path, opts: dict, *, strict: bool = False):
         if strict and path.is_dir():
             raise InputError("--stream always: a folder of plates is proofed whole, not band by band", path)
         return None  # missing: read_job says so
-    if stream.is_pdf(path):
-        from inkproof.io.pdf import DEFAULT_DPI, pdf_page_shape
-
-        dpi = DEFAULT_DPI if opts["dpi"] is None else float(opts["dpi"])
-        try:
-            pdf_page_shape(path, dpi=dpi, page=int(opts["page"]), box=opts["box"])
-        except InputError:
-            return None  # read_job says what is wrong
-        return stream.PdfBandSource(path, dpi=dpi, page=int(opts["page"]), engine=opts["pdf_engine"],
+    if stream.is_pdf(path):  # a bad PDF or page raises here what read_pdf would
+        return stream.PdfBandSource(path, dpi=opts["dpi"], page=int(opts["page"]), engine=opts["pdf_engine"],
                                     box=opts["box"], timeout=float(opts["gs_timeout"]))
     if not looks_like_tiff(path):
         if strict:
