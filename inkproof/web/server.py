@@ -144,7 +144,7 @@ class ViewServer:
 
     def __init__(self, job, opts: dict, *, frame=None, webcam: bool = True, out_dir=".", port: int = 0,
                  static_dir: Path | None = None, verbose: bool = False, normals=None):
-        from inkproof import render
+        from inkproof.commands import render_settings
         from inkproof.gloss import environment as envmod
         from inkproof.inks import InkLibrary
         from inkproof.resources import shaders_dir
@@ -159,10 +159,7 @@ class ViewServer:
         self._base_job = job
         self._normals = normals
         self._frozen = frame
-        self.settings = render.RenderSettings(
-            press=str(opts["press"]), intent=opts["intent"], display=opts["display"], clamp=opts["clamp"],
-            view_model=opts["view_model"], gloss_method="split-sum",
-            ink_files=tuple(str(p) for p in opts["inks"] or ()))
+        self.settings = render_settings(opts)
         self._library = InkLibrary.load(self.settings.ink_files)
         self._library.resolve(job.names, source=job.source)  # unknown inks: InkError before serving
         self._overrides: dict[str, dict] = {}
@@ -181,14 +178,13 @@ class ViewServer:
         if len(self.default_eye_mm) != 3 or not all(map(math.isfinite, self.default_eye_mm)) \
                 or self.default_eye_mm[2] <= 0:
             raise InputError(f"--eye must be finite and in front of the screen (z > 0), got {eye!r}")
+        self._track_lock = threading.Lock()  # trackers, last frame, eye and light
+        self._light_tracker = None           # made by _rebuild for the scene's cube face size
         self._rebuild()
 
-        self._track_lock = threading.Lock()  # trackers, last frame, eye and light
         self._head = HeadTracker()
-        self._light_tracker = envmod.LightTracker(face_size=self._scene["face_size"])
         self._t: float | None = None
         self._last_frame = frame
-        self._last_light = None
         self._eye_mm = self.default_eye_mm
         self._uploaded = self._uploaded_bytes = None
         self._uploaded_name = "upload"
@@ -316,7 +312,7 @@ class ViewServer:
                             light_grid=(16, 12))
             self._static, self._inks, self._scene = static, inks, scene
             self._layers = {k: (None if a is None else (a.tobytes(), a.shape)) for k, a in arrays.items()}
-            if hasattr(self, "_light_tracker") and self._light_tracker.face_size != scene["face_size"]:
+            if self._light_tracker is None or self._light_tracker.face_size != scene["face_size"]:
                 from inkproof.gloss.environment import LightTracker
                 with self._track_lock:
                     self._light_tracker = LightTracker(face_size=scene["face_size"])
