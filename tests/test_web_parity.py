@@ -23,6 +23,7 @@ import pytest
 from chromium import launch, require_chromium
 from inkproof import render
 from inkproof.gloss.environment import environment_from_frame, load_environment
+from inkproof.output import quantize
 from inkproof.web.server import ViewServer
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -120,11 +121,8 @@ def page_pixels(srv: ViewServer, eye, name: str, *, freeze: bool = True) -> np.n
 
 def python_pixels(srv: ViewServer, frame_png: Path, eye) -> np.ndarray:
     """The Python renderer's 8-bit proof of the same static layers, frame and eye."""
-    static = srv.static
-    frame = cv2.imread(str(frame_png))
-    environment = environment_from_frame(frame, face_size=srv.scene()["face_size"])
-    encoded = render.finish(static, render.render_view(static, environment, eye))
-    return np.rint(np.clip(encoded, 0, 1) * 255).astype(np.uint8)
+    environment = environment_from_frame(cv2.imread(str(frame_png)), face_size=srv.scene()["face_size"])
+    return quantize(render.finish(srv.static, render.render_view(srv.static, environment, eye)), 8)
 
 
 def delta_e00(a_rgb8: np.ndarray, b_rgb8: np.ndarray) -> np.ndarray:
@@ -200,10 +198,9 @@ class TestWebGLMatchesPythonRenderer:
         try:
             assert srv.scene()["environment"] == "file"
             gpu = page_pixels(srv, EYE_CENTRE, "parity-hdr", freeze=False)
-            static = srv.static
             environment = load_environment(str(bright_hdr), face_size=srv.scene()["face_size"])
-            linear = render.render_view(static, environment, EYE_CENTRE)
-            ref = np.rint(np.clip(render.finish(static, linear), 0, 1) * 255).astype(np.uint8)
+            linear = render.render_view(srv.static, environment, EYE_CENTRE)
+            ref = quantize(render.finish(srv.static, linear), 8)
             mask = metal_mask(srv)
             over = linear.max(axis=-1)[mask] > 1
             figures = parity_figures(delta_e00(gpu, ref), mask)
