@@ -35,8 +35,6 @@ VIEW_DPI = 150.0
 MAX_TEXTURE_SIDE = 4096
 #: float16's largest finite value: anything beyond would become inf in the texture.
 FLOAT16_MAX = 65504.0
-#: Relative precision of float16 (half an ulp at 11 significant bits): what a layer round-trip keeps.
-FLOAT16_RTOL = 2.0 ** -11
 
 
 # ----------------------------------------------------------------------------------------------
@@ -540,7 +538,7 @@ def read_view_job(job_path, opts: dict, *, view_dpi: float = VIEW_DPI) -> Job:
     return resample_job(job, view_dpi=view_dpi)
 
 
-__all__ = ["FLOAT16_RTOL", "MAX_TEXTURE_SIDE", "VIEW_DPI", "check_overrides", "cube_f16",
+__all__ = ["MAX_TEXTURE_SIDE", "VIEW_DPI", "check_overrides", "cube_f16",
            "decode_frame", "display_encode", "environment_from_bytes", "layer_arrays", "library_with_overrides",
            "light_json", "merge_overrides", "overrides_toml", "read_view_job", "resample_job",
            "resample_normals", "scene", "sniff_environment", "view_shape", "without_separations"]

@@ -70,10 +70,6 @@ export function setEnvironmentChoices({ webcam, frame, presets, file, uploaded, 
   select.value = selected;
 }
 
-export function selectEnvironment(value) {
-  $('environment').value = value;
-}
-
 export function setViewSettings({ viewModel, clamp, frozen, freezeEnabled }) {
   $('view-model').value = viewModel;
   $('clamp').value = clamp;

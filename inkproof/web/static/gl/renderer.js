@@ -227,7 +227,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     light: { direction: [0, 0, 1], rgb_linear: [0, 0, 0], solid_angle_sr: 1 }, lightVersion: 0,
     page: null, pageFullKey: '', pageKey: '',
     canvasFullKey: '', presentMesh: null, presentMeshKey: '',
-    lastRender: null, disposed: false, pageDrawn: 'none',
+    lastRender: null, disposed: false,
   };
 
   // ------------------------------------------------------------------------------------------
@@ -492,24 +492,25 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     state.envVersion += 1;
   }
 
-  // The padded rectangles of every face of level j that the shade pass can read from `eye`.
-  function neededRects(j, eye, viewModel) {
+  // The padded rectangles of every face of level j that the shade pass can read: `boxes` are the
+  // faces' reflection boxes from the eye (reflectionFaceBoxes; null with relief: any direction).
+  function neededRects(j, boxes) {
     const n = state.layout.sizes[j];
     const all = { x0: 0, y0: 0, x1: n + 2, y1: n + 2 };
-    if (state.normals) return [all, all, all, all, all, all];  // relief: any direction
-    const boxes = reflectionFaceBoxes(eye, state.scene.page_mm, viewModel);
+    if (!boxes) return [all, all, all, all, all, all];
     return boxes.map((b) => (b ? paddedRect(b, n, PREFILTER_MARGIN) : null));
   }
 
   // Prefilter what the current view needs and is not computed yet; true if anything was drawn.
   function prefilterForView(eye, viewModel, force) {
     let drew = false;
+    const boxes = state.normals ? null : reflectionFaceBoxes(eye, state.scene.page_mm, viewModel);  // once, not per level
     state.plan.forEach((level, i) => {
       const j = i + 1;
       if (!state.levelsRead.has(j)) return;
       const n = state.layout.sizes[j];
       const y = state.layout.ys[j];
-      const needed = neededRects(j, eye, viewModel);
+      const needed = neededRects(j, boxes);
       const scissors = [];
       for (let f = 0; f < 6; f++) {
         if (!needed[f]) continue;
