@@ -444,7 +444,7 @@ def numba_available() -> bool:
 
 
 def _numba_kernel():
-    global _prange, _cell, _clut_sum, _b_curves
+    global _prange, _cell, _clut_sum, _b_curves, _code
     with _NUMBA_LOCK:
         if "kernel" not in _NUMBA_STATE:
             try:
@@ -454,7 +454,7 @@ def _numba_kernel():
             else:
                 _prange = numba.prange
                 inline = numba.njit(inline="always", cache=True)
-                _cell, _clut_sum, _b_curves = inline(_cell), inline(_clut_sum), inline(_b_curves)
+                _cell, _clut_sum, _b_curves, _code = inline(_cell), inline(_clut_sum), inline(_b_curves), inline(_code)
                 _NUMBA_STATE["kernel"] = numba.njit(parallel=True, cache=True)(_kernel)
         return _NUMBA_STATE["kernel"]
 
@@ -513,6 +513,21 @@ def _clut_sum(fr, base, n_in, strides, clut, w, off):
         acc1 += w[c] * clut[off[c], 1]
         acc2 += w[c] * clut[off[c], 2]
     return acc0, acc1, acc2
+
+
+def _code(x, o, thresholds, code_start):
+    """Output code of display-linear ``x`` in channel ``o``: clamp_highlights' negative → 0, then the
+    number of ``thresholds[o]`` ≤ x — from the count below x's cell of [0, 1] (``code_start``), stepped
+    up (``_code_search``'s tables; the last threshold column is +inf)."""
+    one = np.float32(1.0)
+    x = max(x, np.float32(0.0))
+    n_cells = code_start.shape[1]
+    cell = n_cells - 1 if x >= one else np.int64(x * np.float32(n_cells))
+    code = code_start[o, cell]
+    code += np.int64(thresholds[o, code] <= x)    # branch-free: ≤ 1 boundary per cell at 8 bits
+    while thresholds[o, code] <= x:
+        code += 1
+    return code
 
 
 def _b_curves(v, b_tab, b_len):
@@ -1080,7 +1095,6 @@ def _fused_kernel(samples, channels, inv_max, select, a_tab, a_len, clut, grid, 
     one, zero = np.float32(1.0), np.float32(0.0)
     n = samples.shape[0]
     n_in = 4
-    n_cells = code_start.shape[1]
     diagonal = (m[0, 1] == 0 and m[0, 2] == 0 and m[1, 0] == 0 and m[1, 2] == 0
                 and m[2, 0] == 0 and m[2, 1] == 0)
     s3 = np.empty(3, np.float32)
@@ -1170,14 +1184,7 @@ def _fused_kernel(samples, channels, inv_max, select, a_tab, a_len, clut, grid, 
             if hue_clamp and peak > one:
                 continue
             for o in range(3):
-                x = max(rgb[o], zero)         # clamp_highlights: negative → 0
-                # code = number of thresholds ≤ x: start from the count below x's cell, step up
-                cell = n_cells - 1 if x >= one else np.int64(x * np.float32(n_cells))
-                code = code_start[o, cell]
-                code += np.int64(thresholds[o, code] <= x)    # branch-free: ≤ 1 boundary per cell at 8 bits
-                while thresholds[o, code] <= x:               # the last column is +inf
-                    code += 1
-                out[p, o] = code
+                out[p, o] = _code(rgb[o], o, thresholds, code_start)
             done[p] = True
 
 
@@ -1452,9 +1459,8 @@ def _link_kernel(samples, channels, in_off, in_frac, table, steps, tetra, select
     (tetrahedral in C, M, Y on two K slices, or multilinear), then — if ``out`` has a row per pixel —
     the exact kernel's clamp + code search; if ``rgb_out`` has a row per pixel, the interpolated
     linear RGB is written there too."""
-    one, zero = np.float32(1.0), np.float32(0.0)
+    one = np.float32(1.0)
     n = samples.shape[0]
-    n_cells = code_start.shape[1]
     want_codes = out.shape[0] == n
     want_rgb = rgb_out.shape[0] == n
     sc, sm, sy, sk = steps[0], steps[1], steps[2], steps[3]
@@ -1528,11 +1534,5 @@ def _link_kernel(samples, channels, in_off, in_frac, table, steps, tetra, select
             if hue_clamp and max(rgb[0], max(rgb[1], rgb[2])) > one:
                 continue
             for o in range(3):
-                x = max(rgb[o], zero)         # clamp_highlights: negative → 0
-                cell = n_cells - 1 if x >= one else np.int64(x * np.float32(n_cells))
-                code = code_start[o, cell]
-                code += np.int64(thresholds[o, code] <= x)    # branch-free: ≤ 1 boundary per cell at 8 bits
-                while thresholds[o, code] <= x:               # the last column is +inf
-                    code += 1
-                out[p, o] = code
+                out[p, o] = _code(rgb[o], o, thresholds, code_start)
             done[p] = True
