@@ -34,3 +34,19 @@ class OutputError(InkproofError):
 
 class DeviceError(InkproofError):
     """An optional device or backend (camera, browser, PDF engine) that is not usable here."""
+
+
+class WriteError(OutputError):
+    """An output whose write failed part-way (disk full, file size limit, I/O error) or whose written
+    bytes do not check out (a truncated PNG/TIFF). ``output.atomic_write`` raises it after removing
+    its temporary file; the target is untouched (a file already there stays as it was). ``errno``:
+    the operating system's error number when known (``errno.ENOSPC`` for a full disk), else None."""
+
+    def __init__(self, message: str, path: str | Path | None = None, errno: int | None = None):
+        super().__init__(message, path)
+        self.errno = errno
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread by the CLI's handler so that ``finally`` blocks (temporary
+    files) run as for Ctrl-C's ``KeyboardInterrupt``; exit status 143 (128 + SIGTERM)."""

@@ -5,14 +5,19 @@ write never leaves a partial file."""
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
+import struct
+import sys
 import tempfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
-from inkproof.errors import OutputError
+from inkproof.errors import OutputError, WriteError
 
 SETTINGS_KEY = "inkproof:settings"
 FORMATS = {".png": "png", ".tif": "tiff", ".tiff": "tiff"}
@@ -86,15 +91,59 @@ def write_image(path: str | Path, rgb_encoded: np.ndarray, *, icc_profile: bytes
     spec = image_spec(oiio, w, h, bits, icc_profile, settings, FORMATS[path.suffix.lower()], dpi)
 
     def write(tmp):
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
-            raise OutputError(f"cannot write image ({oiio.geterror() or 'no writer'})", path)
-        ok = out.write_image(pixels)
-        out.close()
-        if not ok:
-            raise OutputError(f"cannot write image ({oiio.geterror()})", path)
+        with image_output(oiio, tmp, spec, path) as out:
+            if not out.write_image(pixels):
+                raise WriteError(f"cannot write image ({_first_line(out.geterror())})", path)
 
     return atomic_write(path, write)
+
+
+def _first_line(text: str) -> str:
+    lines = [t.strip() for t in (text or "").splitlines() if t.strip()]
+    return lines[0] if lines else "unknown error"
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """File descriptor 2 sent to /dev/null for the block: C libraries (libpng) print there directly."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+@contextlib.contextmanager
+def image_output(oiio, tmp: str, spec, path: Path):
+    """An OpenImageIO ``ImageOutput`` opened on ``tmp`` for the block; closed after it, and a failed
+    open, write or close (OpenImageIO records write errors of PNG and TIFF but ``close`` still returns
+    True) raises ``WriteError`` naming ``path``. A block that raises abandons the file: it is closed
+    with the C library's stderr silenced (libpng would print "No IDATs written into file" about the
+    image it never got) and ``atomic_write`` removes it."""
+    out = oiio.ImageOutput.create(tmp)
+    if out is None:
+        raise WriteError(f"cannot write image (no writer: {_first_line(oiio.geterror())})", path)
+    if not out.open(tmp, spec):
+        raise WriteError(f"cannot write image ({_first_line(out.geterror() or oiio.geterror())})", path)
+    try:
+        yield out
+    except BaseException:
+        with _quiet_stderr():
+            out.close()
+        raise
+    ok = out.close()
+    errors = [e for e in out.geterror().splitlines() if e.strip() and e.strip() not in _BENIGN_OIIO_ERRORS]
+    if not ok or errors:
+        raise WriteError(f"cannot write image ({_first_line(chr(10).join(errors))})", path)
+
+
+#: Errors OpenImageIO records for a file it wrote completely: 3.2 reports the Exif one for every TIFF
+#: (the file reads back pixel-exact with its profile and settings: tests/test_output.py).
+_BENIGN_OIIO_ERRORS = {"failed TIFFWriteCustomDirectory() of the Exif data"}
 
 
 def _umask() -> int:
@@ -103,23 +152,181 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: Path, write) -> Path:
-    """Run ``write(tmp_path)`` then rename onto ``path``; nothing is left behind on failure."""
+def _fsync(path: str, *, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent or ".")
+        os.fsync(fd)
+    except OSError as e:
+        if not directory or e.errno not in (errno.EINVAL, errno.ENOTSUP):
+            raise  # some file systems cannot fsync a folder; the file itself is on disk
+    finally:
+        os.close(fd)
+
+
+def _os_reason(tmp: str) -> tuple[str, int] | None:
+    """Why writes to ``tmp``'s file system fail, as the OS says it: the file is extended by 64 KiB and
+    synced, which fails with the error the encoder met (ENOSPC, EFBIG, EDQUOT, EIO) but rarely reports
+    in a usable form. None when that write succeeds (space was freed meanwhile, or the failure was not
+    the OS's)."""
+    try:
+        with open(tmp, "ab") as f:
+            f.write(b"\0" * 65536)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        return (e.strerror or str(e)).lower(), e.errno
+    return None
+
+
+def atomic_write(path: str | Path, write) -> Path:
+    """Write ``path`` all or nothing: ``write(tmp)`` writes a temporary file beside it (same folder,
+    hidden name, same suffix); the file is fsync'd, checked (``incomplete_reason``: a PNG's chunks and
+    CRCs through IEND, a TIFF's strips inside the file), made an ordinary 0666 & ~umask file, renamed
+    onto ``path`` and the folder fsync'd. Returns ``path`` once the bytes are on disk.
+
+    Failure contract: a failed write — ``write`` raising ``OSError`` or ``WriteError``, fsync, the
+    check, the rename — raises ``WriteError`` (an ``OutputError``, exit status 2) naming ``path``,
+    with the OS's reason when there is one ("no space left on device", "file too large") and
+    ``.errno`` set; the temporary file is removed, a file already at ``path`` is left as it was. Any
+    other exception of ``write`` (a job that fails to read mid-way: ``InputError``; ``KeyboardInterrupt``,
+    ``errors.Terminated``) removes the temporary file and propagates unchanged."""
+    path = Path(path)
+    folder = str(path.parent) or "."
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=folder)
         os.close(fd)
     except OSError as e:
-        raise OutputError(f"output folder is not writable ({e.strerror})", path) from None
+        raise WriteError(f"output folder is not writable ({(e.strerror or str(e)).lower()})", path, e.errno) from None
     try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a proof is an ordinary file
-        os.replace(tmp, path)
-    except OSError as e:
-        raise OutputError(f"cannot write ({e.strerror or e})", path) from None
+        message, code = None, None
+        try:
+            write(tmp)
+            _fsync(tmp)
+            problem = incomplete_reason(tmp, path.suffix)
+            if problem is not None:
+                message = f"the written file is incomplete: {problem}"
+        except OSError as e:
+            message, code = f"cannot write ({(e.strerror or str(e)).lower()})", e.errno
+        except WriteError as e:  # the encoder's own report: "Write error at position 16569, ..."
+            message, code = str(e).removeprefix(f"{path}: "), e.errno
+        if message is not None:
+            if code is None and (reason := _os_reason(tmp)) is not None:
+                message, code = f"cannot write ({reason[0]})", reason[1]
+            raise WriteError(message, path, code)
+        try:
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a proof is an ordinary file
+            os.replace(tmp, path)
+            _fsync(folder, directory=True)
+        except OSError as e:
+            raise WriteError(f"cannot write ({(e.strerror or str(e)).lower()})", path, e.errno) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_problem(f, size: int) -> str | None:
+    if f.read(8) != _PNG_SIGNATURE:
+        return "not a PNG (bad signature)"
+    pos, first, idat = 8, True, False
+    while True:
+        head = f.read(8)
+        if len(head) < 8:
+            return f"PNG truncated at byte {pos} of its chunks (no IEND)"
+        length, kind = struct.unpack(">I4s", head)
+        if first and kind != b"IHDR":
+            return "PNG does not start with IHDR"
+        first = False
+        if pos + 12 + length > size:
+            return f"PNG truncated: chunk {kind.decode('latin-1')!r} at byte {pos} runs past the end ({size} bytes)"
+        crc = zlib.crc32(kind)
+        left = length
+        while left:
+            block = f.read(min(left, 1 << 20))
+            crc = zlib.crc32(block, crc)
+            left -= len(block)
+        (stored,) = struct.unpack(">I", f.read(4))
+        if stored != crc:
+            return f"PNG chunk {kind.decode('latin-1')!r} at byte {pos} is damaged (CRC mismatch)"
+        idat |= kind == b"IDAT"
+        pos += 12 + length
+        if kind == b"IEND":
+            if not idat:
+                return "PNG holds no image data (no IDAT)"
+            return None if pos == size else f"PNG has {size - pos} stray bytes after IEND"
+
+
+def _tiff_problem(path: str, size: int) -> str | None:
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tf:
+            if not tf.pages:
+                return "TIFF holds no image"
+            for page in tf.pages:
+                for offset, count in zip(page.dataoffsets, page.databytecounts):
+                    if count <= 0 or offset + count > size:
+                        return f"TIFF truncated: image data at byte {offset} (+{count}) past the end ({size} bytes)"
+    except (tifffile.TiffFileError, ValueError, struct.error, EOFError, OSError) as e:  # a torn file
+        return f"TIFF cannot be parsed ({_first_line(str(e))})"
+    return None
+
+
+def incomplete_reason(path: str | Path, suffix: str | None = None) -> str | None:
+    """Why the PNG or TIFF file at ``path`` is not a complete image (truncated, zero bytes, torn chunk),
+    or None when it checks out. PNG: every chunk's length and CRC-32 from IHDR to IEND, and IEND at
+    the file's last byte (ISO/IEC 15948 §5.3); TIFF: every page's strips or tiles inside the file.
+    ``suffix`` (default: the path's) picks the check; other suffixes only need a non-empty file. Reads
+    the file once (about 1 GB/s, CRC-32); decodes no pixels."""
+    path = str(path)
+    kind = (suffix or Path(path).suffix).lower()
+    size = os.path.getsize(path)
+    if size == 0:
+        return "the file is empty (0 bytes)"
+    if kind == ".png":
+        with open(path, "rb") as f:
+            return _png_problem(f, size)
+    if kind in (".tif", ".tiff"):
+        return _tiff_problem(path, size)
+    return None
+
+
+def is_complete(path: str | Path) -> bool:
+    """True when ``path`` exists and ``incomplete_reason`` finds nothing wrong with it: for an
+    up-to-date check, a proof truncated by a full disk is not a proof."""
+    try:
+        return incomplete_reason(path) is None
+    except OSError:
+        return False
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """True when the two paths name one file: the same resolved path (symlinks, ``..``) or the same
+    inode on the same device (hard links). A path that does not exist is no file."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return os.path.lexists(a)
+    try:
+        sa, sb = os.stat(a), os.stat(b)
+    except OSError:
+        return False
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def refuse_overwriting_inputs(outputs, inputs) -> None:
+    """A usage error (``OutputError``, exit 2) when any of ``outputs`` is one of ``inputs`` (``same_file``):
+    the job, a plate of its plate set, the webcam frame, an environment, an ink library, a profile, a
+    normal map, a config file. Called before any work; None entries of either list are skipped."""
+    inputs = [Path(p) for p in inputs if p is not None]
+    for out in outputs:
+        if out is None:
+            continue
+        for source in inputs:
+            if same_file(out, source):
+                what = "the input" if os.path.realpath(out) == os.path.realpath(source) else f"the input {source}"
+                raise OutputError(f"output would overwrite {what}; choose another -o", out)
 
 
 def write_animation(path: str | Path, frames: list[np.ndarray], *, icc_profile: bytes, settings: dict,

@@ -56,7 +56,7 @@ from typing import Protocol
 import numpy as np
 
 from inkproof import render
-from inkproof.errors import InputError, OutputError
+from inkproof.errors import InputError
 from inkproof.inks import InkLibrary
 from inkproof.io import tiff as tiffio
 from inkproof.job import PROCESS_INKS, Job, Separation, SpotHint
@@ -569,7 +569,8 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     import OpenImageIO as oiio
 
     from inkproof.color.icc import display_profile
-    from inkproof.output import FORMATS, atomic_write
+    from inkproof.errors import WriteError
+    from inkproof.output import FORMATS, atomic_write, image_output
 
     library = library or InkLibrary.load(settings.ink_files)
     library.resolve(source.names, source=source.path)  # unknown inks fail before any output
@@ -593,21 +594,14 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     metal = [0]
 
     def write(tmp):
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
-            raise OutputError(f"cannot write image ({oiio.geterror() or 'no writer'})", path)
-        try:
+        with image_output(oiio, tmp, spec, path) as out:
             for b, (r0, raw) in enumerate(source.bands(rows)):
                 codes, _ = proof_band(source, r0, raw, ctx, fused=fused)
                 metal[0] += _metal_count(source, raw, library)
                 if not out.write_scanlines(r0, r0 + raw.shape[0], 0, np.ascontiguousarray(codes)):
-                    raise OutputError(f"cannot write rows {r0}–{r0 + raw.shape[0]} ({oiio.geterror()})", path)
+                    raise WriteError(f"cannot write rows {r0}–{r0 + raw.shape[0]} ({out.geterror()})", path)
                 if progress is not None:
                     progress(b + 1, n_bands)
-        finally:
-            ok = out.close()
-        if not ok:
-            raise OutputError(f"cannot write image ({oiio.geterror()})", path)
 
     atomic_write(path, write)
     return StreamResult(path, (h, w), source.names, recorded, metal[0] / float(max(h * w, 1)), n_bands)
