@@ -1,7 +1,9 @@
 """Command line: ``inkproof proof | demo | doctor``. Thin: parse, call, report.
 
 ``main(argv, env)`` runs in-process (tests call it); exit codes follow ``ExitStatus``. Every
-``InkproofError`` becomes one line on stderr and exit code 2; ``--traceback`` re-raises instead.
+``InkproofError`` becomes one line on stderr and exit code 2; any other exception is a bug: one
+"internal error" line and exit code 70 (EX_SOFTWARE). ``--traceback`` (or ``INKPROOF_TRACEBACK=1``
+in the environment) re-raises instead.
 Options can also come from TOML (``--config FILE``, else ``inkproof.toml`` beside the job): keys are
 the long option names (``webcam = "office.jpg"``, ``clamp = "clip"``, ``inks = ["my-inks.toml"]``);
 the command line wins.
@@ -10,13 +12,15 @@ the command line wins.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 import tomllib
 from enum import IntEnum
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from inkproof.errors import InkproofError, InputError
+from inkproof.errors import InkproofError, InputError, Terminated
 
 
 class ExitStatus(IntEnum):
@@ -24,8 +28,10 @@ class ExitStatus(IntEnum):
     FAILED = 1       # preflight found errors
     BAD_INPUT = 2
     WARNINGS = 3     # preflight found warnings only
-    INTERNAL = 70    # a bug: please report (EX_SOFTWARE)
-    INTERRUPTED = 130
+    INTERNAL = 70    # a bug: please report (EX_SOFTWARE); the one-line message says how
+    INTERRUPTED = 130  # SIGINT (Ctrl-C)
+    BROKEN_PIPE = 141  # stdout closed by its reader (128 + SIGPIPE)
+    TERMINATED = 143   # SIGTERM (128 + 15)
 
 
 #: Defaults of the proof options (None = decided by the pipeline). Declared once: argparse and the
@@ -180,10 +186,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _config_path(args: argparse.Namespace, job_path: Path) -> Path | None:
+    """The config file the options come from: ``--config FILE``, else ``inkproof.toml`` beside the job
+    when there is one, else None."""
+    if getattr(args, "config", None):
+        return Path(args.config)
+    beside = job_path.parent / "inkproof.toml"
+    return beside if beside.is_file() else None
+
+
 def _options(args: argparse.Namespace, job_path: Path) -> dict:
     opts = dict(PROOF_DEFAULTS)
-    config = Path(args.config) if getattr(args, "config", None) else job_path.parent / "inkproof.toml"
-    if getattr(args, "config", None) or config.is_file():
+    config = _config_path(args, job_path)
+    if config is not None:
         try:
             data = tomllib.loads(config.read_text(encoding="utf-8"))
         except FileNotFoundError:
@@ -244,7 +259,8 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
     try:
         from inkproof import commands
         if args.command == "proof":
-            return commands.proof(args.job, args.output, _options(args, Path(args.job)), stdout=stdout)
+            return commands.proof(args.job, args.output, _options(args, Path(args.job)), stdout=stdout,
+                                  config=_config_path(args, Path(args.job)))
         if args.command == "batch":
             first = Path(args.inputs[0])
             return commands.batch(args.inputs, args.output, _options(args, first if first.exists() else Path(".") / "x"),
@@ -272,14 +288,55 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
     except KeyboardInterrupt:
         _print_error("interrupted", stderr)
         return ExitStatus.INTERRUPTED
+    except Terminated:
+        _print_error("terminated", stderr)
+        return ExitStatus.TERMINATED
     except MemoryError:
         if args.traceback:
             raise
-        _print_error("out of memory (the job is too large for this machine at this resolution)", stderr)
+        _print_error(f"{_subject(args)}: out of memory (the job is too large for this machine at this "
+                     "resolution)", stderr)
         return ExitStatus.BAD_INPUT
+    except BrokenPipeError:
+        raise  # the reader of stdout went away (`| head`): run() ends quietly
+    except Exception as e:  # a bug, not bad input: never 1/2/3, which preflight and batch give meaning to
+        if args.traceback or (os.environ if env is None else env).get("INKPROOF_TRACEBACK"):
+            raise
+        _print_error(f"internal error while running {args.command} on {_subject(args)} "
+                     f"({type(e).__name__}: {_one_line(str(e))}); this is a bug in inkproof, please report "
+                     "it with the traceback from --traceback or INKPROOF_TRACEBACK=1", stderr)
+        return ExitStatus.INTERNAL
     return ExitStatus.BAD_INPUT
 
 
+def _subject(args: argparse.Namespace) -> str:
+    """The job (or jobs) a command ran on, to name it in a message that does not."""
+    if getattr(args, "job", None):
+        return str(args.job)
+    inputs = getattr(args, "inputs", None) or []
+    return ", ".join(map(str, inputs[:3])) + (f" (+{len(inputs) - 3} more)" if len(inputs) > 3 else "") or "."
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
 def run() -> None:
-    """Console-script entry point."""
-    sys.exit(main())
+    """Console-script entry point. SIGTERM raises ``Terminated`` in the main thread (temporary files
+    are removed as for Ctrl-C; exit 143). A closed stdout (``inkproof preflight --format json | head``)
+    ends the run quietly with 141 (128 + SIGPIPE, what the shell shows for a tool killed by it), no
+    traceback: stdout is pointed at /dev/null so the interpreter's last flush cannot fail again."""
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        status = main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        status = ExitStatus.BROKEN_PIPE
+    sys.exit(status)

@@ -82,10 +82,38 @@ def render_to_file(static, setup: ViewSetup, output: str | Path, *, bits: int, e
     return settings
 
 
-def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
-    from inkproof.output import ANIMATION_FORMATS, FORMATS, check_writable
+def proof_inputs(job_path: str | Path, opts: dict, *, config: str | Path | None = None) -> list[Path]:
+    """Every file a proof of ``job_path`` with ``opts`` (cli.PROOF_DEFAULTS keys) reads: the job, the
+    plates of its plate set (``job(*).tif`` beside it, or the TIFFs of a plate folder), the webcam
+    frame, an environment file, ink libraries, press and display profiles, the normal map and the
+    config file. Names that are presets ("studio", "FOGRA39") or do not exist are harmless here:
+    ``output.refuse_overwriting_inputs`` only matches existing files. For that check, per output."""
+    from inkproof.io.tiff import find_plates
+
+    job = Path(job_path)
+    found = [job]
+    if job.is_dir():
+        found += [p for p in job.iterdir() if p.suffix.lower() in (".tif", ".tiff")]
+    elif job.suffix.lower() in (".tif", ".tiff", "") or not job.exists():
+        found += find_plates(job)
+    webcam = opts.get("webcam")
+    if webcam is not None and not str(webcam).strip().isdigit():
+        found.append(Path(str(webcam)))
+    named = [opts.get(k) for k in ("env", "press", "display", "normal_map")] + list(opts.get("inks") or ())
+    found += [Path(str(v)) for v in named if v is not None]
+    if config is not None:
+        found.append(Path(config))
+    return found
+
+
+def proof(job_path: str, output: str, opts: dict, *, stdout, config: str | Path | None = None) -> int:
+    """``inkproof proof``: one page → ``output`` (with ``--sweep``: an animation and its contact sheet).
+    ``config``: the TOML the options came from (an input ``-o`` must not overwrite)."""
+    from inkproof.output import ANIMATION_FORMATS, FORMATS, check_writable, refuse_overwriting_inputs
 
     check_writable(output, ANIMATION_FORMATS if opts["sweep"] else FORMATS)
+    outputs = [Path(output)] + ([sweep_sheet_path(output)] if opts["sweep"] else [])
+    refuse_overwriting_inputs(outputs, proof_inputs(job_path, opts, config=config))
     extra = {"webcam": opts["webcam"], "env_option": opts["env"]}
     if opts["sweep"]:
         _check_whole_page(opts)
@@ -139,7 +167,8 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
             if source is not None:
                 with source:
                     settings = render_settings(opts)
-                    setup = view_setup(opts, face_size=stream.face_size_for_inks(source.names, settings))
+                    face = stream.face_size_for_inks(source.names, settings, source=source.path)
+                    setup = view_setup(opts, face_size=face)
                     result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
                                                  eye_mm=setup.eye_mm, eye_source=setup.eye_source,
                                                  bits=int(opts["bits"]), extra={**extra, "streamed": True},
@@ -208,6 +237,12 @@ def render_settings(opts: dict):
                                  ink_files=tuple(str(p) for p in opts["inks"] or ()))
 
 
+def sweep_sheet_path(output: str | Path) -> Path:
+    """The contact sheet ``--sweep`` writes beside the animation ``output``: NAME-sheet.png."""
+    out = Path(output)
+    return out.with_name(f"{out.stem}-sheet.png")
+
+
 def _sweep(static, setup: ViewSetup, output: str, n: int, extra: dict, *, stdout) -> int:
     """Render ``n`` views along a left-to-right head path through the eye, write the animation and a
     contact sheet beside it."""
@@ -225,7 +260,7 @@ def _sweep(static, setup: ViewSetup, output: str, n: int, extra: dict, *, stdout
                 "eye_path_mm": [[float(v) for v in e] for e in eyes], "eye_source": setup.eye_source}
     icc_data = display_profile(static.settings.display).data
     out = Path(output)
-    sheet = out.with_name(f"{out.stem}-sheet.png")
+    sheet = sweep_sheet_path(out)
     write_animation(out, frames, icc_profile=icc_data, settings=settings)
     write_image(sheet, sweep.contact_sheet(frames), icc_profile=icc_data, settings=settings)
     print(f"{out}: {n} views, eye x {eyes[0, 0]:.0f} … {eyes[-1, 0]:.0f} mm; contact sheet {sheet}", file=stdout)

@@ -303,30 +303,37 @@ def is_complete(path: str | Path) -> bool:
         return False
 
 
-def same_file(a: str | Path, b: str | Path) -> bool:
-    """True when the two paths name one file: the same resolved path (symlinks, ``..``) or the same
-    inode on the same device (hard links). A path that does not exist is no file."""
-    if os.path.realpath(a) == os.path.realpath(b):
-        return os.path.lexists(a)
+def _identity(path) -> tuple[int, int] | None:
     try:
-        sa, sb = os.stat(a), os.stat(b)
-    except OSError:
-        return False
-    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """True when the two paths name one existing file: the same file once symlinks and ``..`` are
+    resolved, or the same inode on the same device (a hard link)."""
+    ia = _identity(a)
+    return ia is not None and ia == _identity(b)
 
 
 def refuse_overwriting_inputs(outputs, inputs) -> None:
-    """A usage error (``OutputError``, exit 2) when any of ``outputs`` is one of ``inputs`` (``same_file``):
-    the job, a plate of its plate set, the webcam frame, an environment, an ink library, a profile, a
-    normal map, a config file. Called before any work; None entries of either list are skipped."""
-    inputs = [Path(p) for p in inputs if p is not None]
+    """A usage error (``OutputError``, exit status 2) when any of ``outputs`` is one of ``inputs``
+    (``same_file``: the resolved path or, for hard links, the inode): the job, a plate of its plate
+    set, the webcam frame, an environment, an ink library, a profile, a normal map, a config file.
+    Called before any work; None entries of either are skipped, paths that do not exist match
+    nothing. Costs one stat per path (each input once), so a batch can call it per file."""
+    known = {}
+    for source in inputs:
+        if source is not None and (ident := _identity(source)) is not None:
+            known.setdefault(ident, Path(source))
     for out in outputs:
-        if out is None:
+        if out is None or (ident := _identity(out)) not in known:
             continue
-        for source in inputs:
-            if same_file(out, source):
-                what = "the input" if os.path.realpath(out) == os.path.realpath(source) else f"the input {source}"
-                raise OutputError(f"output would overwrite {what}; choose another -o", out)
+        source = known[ident]
+        what = "the input" if os.path.realpath(out) == os.path.realpath(source) else f"the input {source}"
+        raise OutputError(f"output would overwrite {what} (a job or option file); choose another -o", out)
 
 
 def write_animation(path: str | Path, frames: list[np.ndarray], *, icc_profile: bytes, settings: dict,

@@ -355,12 +355,13 @@ def _read_header(path: Path, spot_names, spot_polarity):
 
 
 def face_size_for_inks(names: Sequence[str], settings: render.RenderSettings,
-                       library: InkLibrary | None = None) -> int:
+                       library: InkLibrary | None = None, *, source: str | Path | None = None) -> int:
     """``render.face_size_for`` from the least roughness of the metallic inks in ``names`` (the
     page's least rough pixel cannot be smoother: a pixel's roughness is a weighted mean of its
-    inks'). No metallic ink: the smallest size, as ``face_size_for``."""
+    inks'). No metallic ink: the smallest size, as ``face_size_for``. ``source``: the job file an
+    unknown ink's ``InkError`` names."""
     library = library or InkLibrary.load(settings.ink_files)
-    inks = library.resolve(tuple(names))
+    inks = library.resolve(tuple(names), source=source)
     rough = [float(i.roughness) for i in inks.values() if i.is_metallic]
     if not rough:
         return render.FACE_SIZE_RANGE[0]

@@ -176,6 +176,7 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
     index ``preflight.json``; each file is checked in its own worker process.
     """
     from inkproof.batch import expand_inputs
+    from inkproof.output import refuse_overwriting_inputs
 
     stdout = stdout or sys.stdout
     stderr = stderr or sys.stderr
@@ -184,21 +185,25 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
     rule_set = load_rules(rules)  # bad rules: a usage error before any work
     if not inputs:
         raise InputError("no job given")
+    options_files = [press, display, rules, *inks]  # -o must not overwrite any of these (nor a job)
     many = len(inputs) > 1 or Path(inputs[0]).is_dir() or any(c in inputs[0] for c in "*?[")
     if not many:
         if fmt == "html" and output is None:
             raise InputError("--format html needs -o FILE.html")
         if fmt == "text" and output is not None:
             raise InputError("-o needs --format json or html")
+        target = None
+        if output is not None:
+            target = Path(output)
+            if target.is_dir():
+                target = target / f"{Path(inputs[0]).stem}.{'json' if fmt == 'json' else 'html'}"
+        refuse_overwriting_inputs([target], [inputs[0], *options_files])
         result = preflight_file(inputs[0], rules=rule_set, press=press, inks=inks, display=display, dpi=dpi)
         if fmt == "json" and output is None:
             print(json.dumps(result.report, indent=2, ensure_ascii=False), file=stdout)
             return result.exit_code
         print_summary(result.report, _console(stdout))
-        if output is not None:
-            target = Path(output)
-            if target.is_dir():
-                target = target / f"{Path(inputs[0]).stem}.{'json' if fmt == 'json' else 'html'}"
+        if target is not None:
             _write(result, fmt, target)
             print(f"report: {target}", file=stdout)
         return result.exit_code
@@ -212,6 +217,9 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
         out_dir = Path(output)
         if out_dir.exists() and not out_dir.is_dir():
             raise InputError("several jobs need -o to be a folder", out_dir)
+        suffix = ".json" if fmt == "json" else ".html"
+        refuse_overwriting_inputs([out_dir / n for n in [*_names(files, suffix), "preflight.json"]],
+                                  [*files, *options_files])
         out_dir.mkdir(parents=True, exist_ok=True)
     rows = _run_many(files, out_dir, fmt, (rules, press, tuple(inks), display, dpi), jobs)
     console = _console(stdout)
