@@ -127,9 +127,9 @@ def image_output(oiio, tmp: str, spec, path: Path):
     out = oiio.ImageOutput.create(tmp)
     if out is None:
         raise WriteError(f"cannot write image (no writer: {_first_line(oiio.geterror())})", path)
-    if not out.open(tmp, spec):
-        raise WriteError(f"cannot write image ({_first_line(out.geterror() or oiio.geterror())})", path)
-    try:
+    try:  # open inside: a signal that lands as open() returns must close the file too
+        if not out.open(tmp, spec):
+            raise WriteError(f"cannot write image ({_first_line(out.geterror() or oiio.geterror())})", path)
         yield out
     except BaseException:
         with _quiet_stderr():
