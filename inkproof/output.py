@@ -9,9 +9,9 @@ import contextlib
 import errno
 import json
 import os
+import secrets
 import struct
 import sys
-import tempfile
 import zlib
 from pathlib import Path
 
@@ -192,12 +192,15 @@ def atomic_write(path: str | Path, write) -> Path:
     ``errors.Terminated``) removes the temporary file and propagates unchanged."""
     path = Path(path)
     folder = str(path.parent) or "."
+    # The name first, the file inside the try: a Ctrl-C landing as the file is created still removes it.
+    tmp = os.path.join(folder, f".{path.name}.{secrets.token_hex(6)}{path.suffix}")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=folder)
-        os.close(fd)
-    except OSError as e:
-        raise WriteError(f"output folder is not writable ({(e.strerror or str(e)).lower()})", path, e.errno) from None
-    try:
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+        except OSError as e:
+            tmp = None if isinstance(e, FileExistsError) else tmp  # not ours: never removed
+            raise WriteError(f"output folder is not writable ({(e.strerror or str(e)).lower()})", path,
+                             e.errno) from None
         message, code = None, None
         try:
             write(tmp)
@@ -214,13 +217,13 @@ def atomic_write(path: str | Path, write) -> Path:
                 message, code = f"cannot write ({reason[0]})", reason[1]
             raise WriteError(message, path, code)
         try:
-            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a proof is an ordinary file
+            os.chmod(tmp, 0o666 & ~_umask())  # created 0600; a proof is an ordinary file
             os.replace(tmp, path)
             _fsync(folder, directory=True)
         except OSError as e:
             raise WriteError(f"cannot write ({(e.strerror or str(e)).lower()})", path, e.errno) from None
     finally:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
     return path
 
