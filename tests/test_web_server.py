@@ -10,6 +10,7 @@ import http.client
 import io
 import json
 import re
+import select
 import signal
 import socket
 import subprocess
@@ -23,8 +24,9 @@ import pytest
 
 from inkproof import cli, render
 from inkproof.gloss import dfg, environment as envmod
-from inkproof.web.server import (CSP, MAX_BODY_BYTES, MAX_FRAME_BYTES, TOKEN_COOKIE, ViewServer, is_loopback,
-                                 whitelist)
+from inkproof.web.server import (CSP, MAX_BODY_BYTES, MAX_FRAME_BYTES, MAX_INKS_JSON_BYTES, MAX_REPORT_JSON_BYTES,
+                                 MAX_REPORT_STORE_BYTES, MAX_REPORTS, MAX_SAVE_PROOF_JSON_BYTES, ViewServer,
+                                 is_loopback, whitelist)
 
 ROOT = Path(__file__).resolve().parent.parent
 CARD = ROOT / "examples" / "card.tif"
@@ -137,13 +139,17 @@ def test_a_wrong_token_or_the_token_in_another_case_is_refused(srv):
     wrong = [srv.token[:-1], srv.token + "x", srv.token.swapcase(), "", "Bearer-" + srv.token]
     for bad in wrong:
         assert request(srv, "GET", "/api/scene", token=False, headers={"X-Inkproof-Token": bad})[0] == 403
-        assert request(srv, "GET", f"/api/scene?token={bad}", token=False)[0] == 403
-        assert request(srv, "GET", "/api/scene", token=False, headers={"Cookie": f"{TOKEN_COOKIE}={bad}"})[0] == 403
-    # the right token in each of the three places is accepted
-    assert request(srv, "GET", f"/api/scene?token={srv.token}", token=False)[0] == 200
+        assert request(srv, "GET", f"/t/{bad}/api/scene", token=False)[0] == 403
+    # the right token in the path or the header is accepted …
+    assert request(srv, "GET", f"/t/{srv.token}/api/scene", token=False)[0] == 200
     assert request(srv, "GET", "/api/scene", token=False, headers={"X-Inkproof-Token": srv.token})[0] == 200
-    assert request(srv, "GET", "/api/scene", token=False,
-                   headers={"Cookie": f"other=1; {TOKEN_COOKIE}={srv.token}"})[0] == 200
+    # … but not as a query parameter or a cookie any more: a cookie reaches every server on
+    # 127.0.0.1 (cookies ignore ports), which is how another local page used to get it
+    assert request(srv, "GET", f"/api/scene?token={srv.token}", token=False)[0] == 403
+    assert request(srv, "GET", "/api/scene", token=False, headers={"Cookie": f"inkproof_token={srv.token}"})[0] == 403
+    # the path's token covers only the path after it
+    assert request(srv, "GET", f"/t/{srv.token}x/api/scene", token=False)[0] == 403
+    assert request(srv, "GET", f"/api/scene/t/{srv.token}/", token=False)[0] == 403
 
 
 def test_paths_outside_the_whitelist_are_not_found(srv):
@@ -206,17 +212,182 @@ def test_only_loopback_peers_count_as_local():
 
 
 def test_other_methods_are_not_allowed(srv):
-    for method in ("PUT", "DELETE", "PATCH", "OPTIONS"):
-        assert request(srv, method, "/api/scene", body=b"")[0] == 405
-        assert request(srv, method, "/api/scene", body=b"", token=False)[0] == 403
+    # TRACE and made-up methods too: none is answered before the token check (http.server used to
+    # answer them 501 without any check)
+    for method in ("PUT", "DELETE", "PATCH", "OPTIONS", "HEAD", "TRACE", "CONNECT", "PROPFIND", "FOO"):
+        status, headers, body = request(srv, method, "/api/scene", body=b"")
+        assert status == 405, method
+        status, headers, body = request(srv, method, "/api/scene", body=b"", token=False)
+        assert status == 403, method
+        if method != "HEAD":
+            assert one_line(body) == "missing or wrong token", method
     assert request(srv, "POST", "/api/scene", body=b"{}")[0] == 405
     assert request(srv, "GET", "/api/frame")[0] == 405
+
+
+def test_a_cross_origin_post_is_refused_even_with_the_token(work):
+    """What another local page's `no-cors` fetch sends (an Origin of its own, Sec-Fetch-Site
+    same-site: all 127.0.0.1 ports are one site) is refused before the body is read; the page's
+    own origin and a script without browser headers are served."""
+    body = json.dumps({"inks": {"Gold": {"roughness": 1.0}}}).encode()
+    version = work.scene()["version"]
+    other = f"http://127.0.0.1:{work.port + 1}"
+    for headers in ({"Origin": other}, {"Origin": "null"}, {"Origin": f"http://evil.example:{work.port}"},
+                    {"Origin": other, "Sec-Fetch-Site": "same-site"}, {"Sec-Fetch-Site": "same-site"},
+                    {"Sec-Fetch-Site": "cross-site"},
+                    {"Origin": f"http://127.0.0.1:{work.port}", "Sec-Fetch-Site": "cross-site"}):
+        status, resp_headers, text = request(work, "POST", "/api/inks", body=body,
+                                             headers={"Content-Type": "text/plain", **headers})
+        assert status == 403 and one_line(text) == "cross-origin request refused", headers
+        assert resp_headers["Connection"] == "close"  # its body is not read
+    assert work.scene()["version"] == version
+    assert "Gold" not in work.scene()["ink_overrides"]
+    # GETs are read-only: another origin's GET still needs the token, and gets nothing more
+    for own in ({"Origin": f"http://127.0.0.1:{work.port}", "Sec-Fetch-Site": "same-origin"},
+                {"Origin": f"http://localhost:{work.port}"}, {}):
+        status, _, text = request(work, "POST", "/api/inks", body=json.dumps({"inks": {}}).encode(), headers=own)
+        assert status == 200, (own, text)
 
 
 def test_a_body_over_the_limit_is_refused_unread(srv):
     status, headers, body = request(srv, "POST", "/api/frame", length=MAX_FRAME_BYTES + 1)
     assert status == 413 and headers["Connection"] == "close"
     assert request(srv, "POST", "/api/report-pixels?name=x&width=1&height=1", length=MAX_BODY_BYTES + 1)[0] == 413
+
+
+def test_every_json_body_has_a_cap_and_deep_nesting_is_a_400(srv):
+    for path, cap in (("/api/inks", MAX_INKS_JSON_BYTES), ("/api/save-inks", MAX_INKS_JSON_BYTES),
+                      ("/api/save-proof", MAX_SAVE_PROOF_JSON_BYTES), ("/api/report", MAX_REPORT_JSON_BYTES)):
+        assert cap <= 16 * 2 ** 20
+        status, headers, body = request(srv, "POST", path, length=cap + 1)
+        assert status == 413 and headers["Connection"] == "close", path
+        assert f"over the {cap} byte limit" in one_line(body)
+    # a save-proof with a base64 camera frame of the largest accepted size still fits
+    assert MAX_SAVE_PROOF_JSON_BYTES > MAX_FRAME_BYTES * 4 / 3
+    deep = b'{"name": "deep", "x": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"
+    status, _, body = request(srv, "POST", "/api/report", body=deep)
+    assert status == 400 and "nested too deeply" in one_line(body)
+
+
+def test_the_report_store_is_bounded_by_count_and_bytes(tmp_path):
+    """Reports as large as allowed, posted many times over (the attack: three 16 MiB reports took
+    the server from 0.3 to 1.6 GB): the store keeps at most MAX_REPORT_STORE_BYTES of them."""
+    server = ViewServer.for_job(CARD, {}, out_dir=tmp_path, static_dir=tmp_path / "none").start()
+    try:
+        pad = "x" * (MAX_REPORT_JSON_BYTES - 100)
+        for i in range(3 * MAX_REPORT_STORE_BYTES // MAX_REPORT_JSON_BYTES):
+            status, body = post_json(server, "/api/report", {"name": f"big{i}", "pad": pad})
+            assert status == 200, body
+        kept = [json.dumps(r) for r in server.reports.values()]
+        assert sum(map(len, kept)) <= MAX_REPORT_STORE_BYTES
+        assert f"big{3 * MAX_REPORT_STORE_BYTES // MAX_REPORT_JSON_BYTES - 1}" in server.reports  # the newest
+        assert len(kept) < 3 * MAX_REPORT_STORE_BYTES // MAX_REPORT_JSON_BYTES
+    finally:
+        server.stop()
+
+
+# ----------------------------------------------------------------------------------------------
+# slow and many clients
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def quick_deadline(tmp_path):
+    """A server whose requests must be read within 1 s (the default is REQUEST_DEADLINE_S)."""
+    server = ViewServer.for_job(CARD, {}, out_dir=tmp_path, static_dir=tmp_path / "none").start()
+    server.request_deadline_s = 1.0
+    yield server
+    server.stop()
+
+
+def _trickle(server, data: bytes, step_s: float) -> int:
+    """Send ``data`` one byte every ``step_s`` seconds; the number of bytes sent before the server
+    closed the connection (len(data) if it never did)."""
+    with socket.create_connection(("127.0.0.1", server.port), timeout=60) as sock:
+        for i, byte in enumerate(data):
+            try:
+                sock.sendall(bytes([byte]))
+            except (BrokenPipeError, ConnectionResetError):
+                return i
+            ready, _, _ = select.select([sock], [], [], step_s)
+            if ready:
+                try:
+                    if sock.recv(4096) == b"":
+                        return i + 1
+                except ConnectionResetError:
+                    return i + 1
+    return len(data)
+
+
+def test_a_header_trickled_a_byte_at_a_time_is_cut_off_at_the_request_deadline(quick_deadline):
+    """A byte every 0.25 s never lets a socket read time out; the request deadline (1 s here) must
+    still close the connection long before the 160-byte header is complete (40 s)."""
+    header = (f"GET /api/scene HTTP/1.1\r\nHost: 127.0.0.1:{quick_deadline.port}\r\n"
+              f"X-Inkproof-Token: {quick_deadline.token}\r\nX-Pad: {'p' * 40}\r\n\r\n").encode()
+    sent = _trickle(quick_deadline, header, 0.25)
+    assert sent < len(header) // 2, f"the server read {sent} of {len(header)} bytes"
+    # and a body trickled after a complete header: 408, then closed
+    with socket.create_connection(("127.0.0.1", quick_deadline.port), timeout=60) as sock:
+        sock.sendall(f"POST /api/report HTTP/1.1\r\nHost: 127.0.0.1:{quick_deadline.port}\r\n"
+                     f"X-Inkproof-Token: {quick_deadline.token}\r\nContent-Length: 1000\r\n\r\n".encode())
+        answer = b""
+        for _ in range(200):
+            ready, _, _ = select.select([sock], [], [], 0.25)
+            if ready:
+                chunk = sock.recv(4096)
+                answer += chunk
+                if not chunk:
+                    break
+            else:
+                sock.sendall(b" ")
+        assert answer.startswith(b"HTTP/1.1 408 "), answer
+    # a normal request right after is served
+    assert request(quick_deadline, "GET", "/api/scene")[0] == 200
+
+
+def test_the_listen_backlog_holds_a_burst_of_connections(srv):
+    """100 connections at once to a server that is not accepting yet all complete their TCP
+    handshake (socketserver's default backlog of 5 leaves the rest waiting for SYN retransmits:
+    the 7.8 s p95 of the issue)."""
+    from inkproof.web.server import _HTTPServer
+
+    httpd = _HTTPServer(0, srv)  # bound and listening, nobody accepting
+    socks = []
+    try:
+        for _ in range(100):
+            s = socket.socket()
+            s.setblocking(False)
+            s.connect_ex(("127.0.0.1", httpd.server_address[1]))
+            socks.append(s)
+        pending = set(socks)
+        deadline = 30.0
+        while pending and deadline > 0:
+            _, writable, _ = select.select([], list(pending), [], 0.5)
+            pending -= set(writable)
+            deadline -= 0.5
+        assert not pending, f"{len(pending)} of 100 connections still waiting for the handshake"
+        assert all(s.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR) == 0 for s in socks)
+    finally:
+        for s in socks:
+            s.close()
+        httpd.server_close()
+
+
+def test_two_hundred_clients_at_once_each_get_an_answer(srv):
+    """Every client gets 200 or, beyond MAX_CONNECTIONS at once, a 503 — none hangs."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def probe(_):
+        try:
+            return request(srv, "GET", "/api/dfg")[0]
+        except (ConnectionError, http.client.RemoteDisconnected) as e:  # a 503 races its close
+            return type(e).__name__
+
+    with ThreadPoolExecutor(200) as pool:
+        statuses = list(pool.map(probe, range(200)))
+    assert set(statuses) <= {200, 503, "RemoteDisconnected", "ConnectionResetError"}, statuses
+    assert statuses.count(200) >= 64
+    assert request(srv, "GET", "/api/scene")[0] == 200
 
 
 # ----------------------------------------------------------------------------------------------
@@ -244,16 +415,25 @@ def test_the_whitelist_holds_the_page_files_and_shaders_present_at_start(srv, tm
     assert whitelist(tmp_path / "missing", None) == {}
 
 
-def test_the_cookie_is_set_by_the_page_and_then_authorises(srv):
-    status, headers, body = request(srv, "GET", f"/?token={srv.token}", token=False)
+def test_the_page_and_its_relative_urls_carry_the_token_in_the_path_and_no_cookie_is_set(srv):
+    assert srv.url == f"http://127.0.0.1:{srv.port}/t/{srv.token}/"
+    base = f"/t/{srv.token}/"
+    status, headers, body = request(srv, "GET", base, token=False)
     assert status == 200 and b"inkproof view test page" in body
-    cookie = headers["Set-Cookie"]
-    assert cookie.startswith(f"{TOKEN_COOKIE}={srv.token};")
-    assert {"HttpOnly", "SameSite=Strict", "Path=/"} <= {p.strip() for p in cookie.split(";")}
-    jar = {"Cookie": cookie.split(";")[0]}
-    status, headers, body = request(srv, "GET", "/static/gl/render.js", token=False, headers=jar)
-    assert status == 200 and body == b"export const gl = 2;\n"
-    assert request(srv, "GET", "/api/scene", token=False, headers={"Cookie": f"{TOKEN_COOKIE}=x"})[0] == 403
+    assert headers["Set-Cookie"] is None
+    # what the page's relative URLs resolve to: static files, module imports, the API
+    for rel, expected in (("static/gl/render.js", b"export const gl = 2;\n"), ("static/app.js", b"export const app = 1;\n")):
+        status, headers, body = request(srv, "GET", base + rel, token=False)
+        assert (status, body) == (200, expected) and headers["Set-Cookie"] is None
+    assert json.loads(request(srv, "GET", base + "api/scene", token=False)[2])["job"] == "card.tif"
+    # without the final slash the relative URLs would lose the token: redirected to it
+    status, headers, _ = request(srv, "GET", base[:-1], token=False)
+    assert status == 308 and headers["Location"] == base
+    # the real page's files use only relative URLs (an absolute "/api/…" would carry no token)
+    static = ROOT / "inkproof" / "web" / "static"
+    for path in [static / "index.html", *static.rglob("*.js")]:
+        text = path.read_text()
+        assert not re.search(r"""(?:href|src)="/|['"`]/(?:api|static|shaders)/""", text), path
 
 
 def test_every_response_has_its_content_type_no_store_and_the_csp(srv):
@@ -537,12 +717,12 @@ def test_inkproof_view_serves_the_job_and_exits_cleanly_on_ctrl_c(tmp_path):
                             cwd=tmp_path)
     try:
         line = proc.stdout.readline()
-        m = re.fullmatch(r"inkproof view: serving (.+) at (http://127\.0\.0\.1:(\d+)/\?token=(\S+)) "
+        m = re.fullmatch(r"inkproof view: serving (.+) at (http://127\.0\.0\.1:(\d+)/t/(\S+)/) "
                          r"\(Ctrl-C to stop\)\n", line)
         assert m, line + proc.stderr.read() if proc.poll() is not None else line
         port, token = int(m.group(3)), m.group(4)
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
-        conn.request("GET", f"/api/scene?token={token}")
+        conn.request("GET", f"/t/{token}/api/scene")
         r = conn.getresponse()
         scene = json.loads(r.read())
         conn.close()

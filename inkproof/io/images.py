@@ -16,6 +16,12 @@ import numpy as np
 
 from inkproof.errors import DeviceError, InputError
 
+#: Largest image read, in pixels (width × height of the data window): 4096 × 4096 = 16.7 Mpx, e.g. a
+#: 5792 × 2896 equirect map — far more than a cube face needs (the map is box-filtered to 4n × 2n
+#: for faces of n ≤ 512 texels). Checked from the header before any pixel is decoded: a small
+#: compressed EXR can declare 16384 × 8192 and decode into gigabytes.
+MAX_IMAGE_PIXELS = 4096 * 4096
+
 
 def _oiio():
     """OpenImageIO, imported lazily: the core imports without it; reading says how to fix it."""
@@ -31,7 +37,7 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split()) or "unknown error"
 
 
-def read_image_float(path: str | Path) -> np.ndarray:
+def read_image_float(path: str | Path, *, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
     """Read the first subimage of an image file as float32, values as stored.
 
     ========== ============================================================================
@@ -44,7 +50,8 @@ def read_image_float(path: str | Path) -> np.ndarray:
     Reference: OpenImageIO ``ImageInput.read_image`` with ``format=FLOAT``.
 
     Raises :class:`~inkproof.errors.InputError` (one line, naming the file) when the file is
-    missing, is not a readable image, or its pixel data cannot be read.
+    missing, is not a readable image, declares more than ``max_pixels`` pixels (read from its
+    header: nothing is decoded then), or its pixel data cannot be read.
     """
     path = Path(path)
     if not path.exists():
@@ -57,6 +64,8 @@ def read_image_float(path: str | Path) -> np.ndarray:
         raise InputError(f"cannot open image: {_one_line(oiio.geterror())}", path)
     try:
         spec = image_input.spec()
+        if spec.width * spec.height * max(spec.depth, 1) > max_pixels:
+            raise InputError(f"image is {spec.width}×{spec.height} px, larger than the {max_pixels} px limit", path)
         pixels = image_input.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
         if pixels is None:
             raise InputError(f"cannot read pixels: {_one_line(image_input.geterror())}", path)

@@ -25,6 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from inkproof.errors import InputError
+# Largest camera frame / uploaded photo or environment accepted, in pixels (4096 × 4096): the cap
+# io.images puts on every environment file, applied here to posted frames and uploads too.
+from inkproof.io.images import MAX_IMAGE_PIXELS
 from inkproof.job import Job
 
 #: Default resolution of the viewer's textures (dots per inch on the page): 150 dpi is one texel per
@@ -345,9 +348,9 @@ def scene(static, inks: dict, *, version: int, job_name: str, separations_on: di
     face = render.face_size_for(g)
     max_r = float(g.roughness.max()) if g.count else None
     plan = dfg.plan_up_to(face, max_r)
-    layers = {name: {"url": f"/api/layer/{name}", "channels": ch}
+    layers = {name: {"url": f"api/layer/{name}", "channels": ch}
               for name, ch in (("diffuse", 4), ("f0_metallic", 4), ("roughness", 1))}
-    layers["normals"] = {"url": "/api/layer/normals", "channels": 4} if static.normals is not None else None
+    layers["normals"] = {"url": "api/layer/normals", "channels": 4} if static.normals is not None else None
     return {
         "version": version,
         "job": job_name,
@@ -363,7 +366,7 @@ def scene(static, inks: dict, *, version: int, job_name: str, separations_on: di
         "max_roughness": max_r,
         "face_size": int(face),
         "prefilter_plan": [dataclasses.asdict(lv) for lv in plan],
-        "dfg": {"url": "/api/dfg", "size": int(dfg.DFG_SIZE)},
+        "dfg": {"url": "api/dfg", "size": int(dfg.DFG_SIZE)},
         "inks": ink_summary(inks),
         "ink_overrides": ink_overrides,
         "separations": list(static.job.names),
@@ -418,26 +421,31 @@ def environment_from_bytes(data: bytes, *, face_size: int, name: str = "upload")
     """An ``Environment`` from an uploaded file's bytes, decoded in memory.
 
     ======== ===================================================================================
-    Domain   Radiance .hdr (decoded by OpenCV from memory), OpenEXR (OpenImageIO's Python API has no
-             in-memory reader: written to a private 0700 temporary folder, read, deleted at once),
-             PNG / JPEG (8-bit sRGB; decoded to linear); ``face_size`` a power of two
+    Domain   Radiance .hdr (decoded in memory by imagecodecs' RGBE codec — OpenCV's imdecode would
+             go through a temporary file), OpenEXR (OpenImageIO's Python API has no in-memory
+             reader: written to a private 0700 temporary folder, its header's size checked, read,
+             deleted at once), PNG / JPEG (8-bit sRGB; decoded to linear); at most
+             ``MAX_IMAGE_PIXELS`` (from the header, before any pixel is decoded);
+             ``face_size`` a power of two
     Range    A 2:1 image: ``environment_from_equirect`` (linear radiance, normalised as every HDR
              map); any other PNG / JPEG: ``environment_from_frame`` (a still webcam-like photo, the
              paper's construction). ``source`` names the upload.
     ======== ===================================================================================
     """
-    import cv2
-
     from inkproof.gloss import environment as envmod
 
     kind = sniff_environment(data)
-    buf = np.frombuffer(data, np.uint8)
     if kind == "hdr":
+        import imagecodecs
+
         _check_hdr_size(data, name)
-        bgr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
-        if bgr is None or bgr.ndim != 3 or bgr.dtype != np.float32:
+        try:
+            rgb = imagecodecs.rgbe_decode(data)
+        except imagecodecs.RgbeError:
+            rgb = None
+        if rgb is None or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.float32:
             raise InputError(f"{name}: cannot decode this Radiance .hdr file")
-        env = envmod.environment_from_equirect(np.ascontiguousarray(bgr[..., ::-1]), face_size=face_size)
+        env = envmod.environment_from_equirect(np.ascontiguousarray(rgb), face_size=face_size)
     elif kind == "exr":
         env = envmod.environment_from_equirect(_read_exr_bytes(data, name), face_size=face_size)
     else:
@@ -482,11 +490,6 @@ def _read_exr_bytes(data: bytes, name: str) -> np.ndarray:
             raise InputError(f"{name}: {str(e).split(': ', 1)[-1]}") from None
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-
-
-#: Largest camera frame / uploaded photo accepted, in pixels: 4096 × 4096 (a 16 Mpx still). A posted
-#: camera frame is ~320 × 240; the cap keeps a small compressed file from decoding into gigabytes.
-MAX_IMAGE_PIXELS = 4096 * 4096
 
 
 def _check_image_size(data: bytes, what: str) -> None:

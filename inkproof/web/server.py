@@ -3,13 +3,15 @@
 One :class:`ViewServer` per run: it holds the job's static layers (computed once by
 ``render.prepare`` at view resolution, recomputed when the page changes an ink), the head and light
 trackers fed by the page's camera frames, and what the page reported back. It listens on
-127.0.0.1 only, on a free port, and answers only requests that carry the run's random token, name
-this server as ``Host`` and come from a loopback address. From disk it serves only the files that
+127.0.0.1 only, on a free port, and answers only requests that carry the run's random token (in the
+path, ``/t/<token>/…``, or the ``X-Inkproof-Token`` header — never a cookie, which every local
+server would receive), name this server as ``Host``, come from a loopback address and, when they
+change state, from this server's own origin. From disk it serves only the files that
 were in its static folder and the package's ``shaders/`` at start-up (a whitelist; no path from a
 request is ever joined onto a folder). Camera frames are decoded in memory and never written.
 
     srv = ViewServer.for_job("card.tif", opts).start()
-    print(srv.url)          # http://127.0.0.1:PORT/?token=...
+    print(srv.url)          # http://127.0.0.1:PORT/t/TOKEN/
     ...
     srv.stop()
 """
@@ -18,9 +20,10 @@ from __future__ import annotations
 
 import base64
 import binascii
+import contextlib
 import dataclasses
 import hmac
-import http.cookies
+import io
 import ipaddress
 import json
 import math
@@ -42,20 +45,37 @@ from inkproof.errors import InkproofError, InputError, OutputError
 from inkproof.web import layers as L
 
 HOST = "127.0.0.1"
-TOKEN_PARAM = "token"
+#: Every URL of a run starts with this and the token: ``/t/<token>/`` is the page, and the page's
+#: relative URLs (``static/app.js``, ES module imports, ``api/scene``) carry the token with them.
+TOKEN_PREFIX = "/t/"
 TOKEN_HEADER = "X-Inkproof-Token"
-TOKEN_COOKIE = "inkproof_token"
 #: Largest request body: a 4096² RGBA8 pixel report (64 MiB) or an HDR environment of that size.
 MAX_BODY_BYTES = 64 * 2 ** 20
 #: Largest posted camera frame: a 1920×1080 JPEG is ~0.5 MB, a 640×480 PNG ~0.6 MB.
 MAX_FRAME_BYTES = 8 * 2 ** 20
-#: Largest JSON body (ink settings, reports, a save-proof request with a base64 frame).
-MAX_JSON_BYTES = 16 * 2 ** 20
-#: Reports kept (the oldest goes first) and the pixel bytes kept in all (a test suite's readbacks).
+#: Largest JSON bodies: ink settings (a few hundred bytes per ink), a report (the longest, a
+#: webcam track of ~150 samples, is ~30 KB), a save-proof request (a base64 camera frame: 4/3 of
+#: ``MAX_FRAME_BYTES``).
+MAX_INKS_JSON_BYTES = 256 * 2 ** 10
+MAX_REPORT_JSON_BYTES = 1 * 2 ** 20
+MAX_SAVE_PROOF_JSON_BYTES = MAX_FRAME_BYTES * 4 // 3 + 64 * 2 ** 10
+#: Reports kept (the oldest goes first), and their JSON bytes in all; the pixel bytes kept in all
+#: (a test suite's readbacks).
 MAX_REPORTS = 32
+MAX_REPORT_STORE_BYTES = 4 * 2 ** 20
 MAX_PIXEL_REPORT_BYTES = 256 * 2 ** 20
 #: An idle keep-alive connection is closed after this many seconds (its thread then ends).
 CONNECTION_TIMEOUT_S = 30.0
+#: Once a request's first byte has arrived, its request line, headers and body must all have
+#: arrived within this many seconds, else the connection is closed (a client trickling its
+#: header a byte at a time cannot hold a thread; a 64 MiB body on loopback takes < 1 s).
+REQUEST_DEADLINE_S = 15.0
+#: Connections served at once (one thread each); one more is answered 503 and closed at once.
+#: A browser opens at most 6 per origin.
+MAX_CONNECTIONS = 64
+#: Connections the kernel queues before they are accepted (socketserver's default is 5: a burst
+#: of clients then waits for SYN retransmits, 1 s, 3 s, 7 s…).
+LISTEN_BACKLOG = 128
 #: The frames the page posts (docs/viewer.md: small frames at camera rate are enough for the Haar
 #: tracker, which downscales to 320 px anyway, and for the 16×12 light grid). The camera mode the
 #: page opens follows the cube face size (layers.capture_size).
@@ -143,7 +163,8 @@ class ViewServer:
     """
 
     def __init__(self, job, opts: dict, *, frame=None, webcam: bool = True, out_dir=".", port: int = 0,
-                 static_dir: Path | None = None, verbose: bool = False, normals=None):
+                 static_dir: Path | None = None, verbose: bool = False, normals=None,
+                 request_deadline_s: float = REQUEST_DEADLINE_S):
         from inkproof.commands import render_settings
         from inkproof.gloss import environment as envmod
         from inkproof.inks import InkLibrary
@@ -153,6 +174,7 @@ class ViewServer:
         self.opts = opts
         self.webcam = bool(webcam)
         self.verbose = bool(verbose)
+        self.request_deadline_s = float(request_deadline_s)
         self.out_dir = _check_out_dir(out_dir)
         self.token = secrets.token_urlsafe(32)
         self._token_bytes = self.token.encode("ascii")
@@ -192,6 +214,7 @@ class ViewServer:
         self._dfg_bytes: bytes | None = None
 
         self.reports: dict[str, dict] = OrderedDict()
+        self._report_bytes: dict[str, int] = {}
         self.pixel_reports: dict[str, np.ndarray] = OrderedDict()
         self._reports_cv = threading.Condition()
         self._save_lock = threading.Lock()
@@ -200,6 +223,7 @@ class ViewServer:
         self._httpd = _HTTPServer(port, self)
         self.port = int(self._httpd.server_address[1])
         self._allowed_hosts = {f"127.0.0.1:{self.port}", f"localhost:{self.port}"}
+        self._allowed_origins = {f"http://{h}" for h in self._allowed_hosts}
         self._thread: threading.Thread | None = None
 
     # --- construction ----------------------------------------------------------------------
@@ -235,7 +259,8 @@ class ViewServer:
 
     @property
     def url(self) -> str:
-        return f"http://{HOST}:{self.port}/?{TOKEN_PARAM}={self.token}"
+        """The page: ``http://127.0.0.1:PORT/t/TOKEN/`` (test switches go after it as ``?…``)."""
+        return f"http://{HOST}:{self.port}{TOKEN_PREFIX}{self.token}/"
 
     @property
     def static(self):
@@ -493,15 +518,21 @@ class ViewServer:
 
     # --- reports -------------------------------------------------------------------------------
 
-    def add_report(self, body: dict) -> dict:
+    def add_report(self, body: dict, nbytes: int | None = None) -> dict:
+        """Keep ``body`` as ``reports[body["name"]]``: the last ``MAX_REPORTS``, at most
+        ``MAX_REPORT_STORE_BYTES`` of JSON (``nbytes``, the posted size) in all — the oldest go
+        first, the newest is always kept."""
         name = body.get("name")
         if not isinstance(name, str) or not name or len(name) > 200:
             raise InputError("a report needs a 'name' (a string of 1–200 characters)")
+        size = len(_json(body)) if nbytes is None else int(nbytes)
         with self._reports_cv:
             self.reports.pop(name, None)
             self.reports[name] = body
-            while len(self.reports) > MAX_REPORTS:
-                self.reports.pop(next(iter(self.reports)))
+            self._report_bytes[name] = size
+            while len(self.reports) > MAX_REPORTS or (
+                    len(self.reports) > 1 and sum(self._report_bytes.values()) > MAX_REPORT_STORE_BYTES):
+                self._report_bytes.pop(self.reports.popitem(last=False)[0])
             self._reports_cv.notify_all()
         return {"ok": True}
 
@@ -528,26 +559,39 @@ class ViewServer:
 
     # --- request dispatch ----------------------------------------------------------------------
 
-    def authorised(self, query: dict, headers) -> bool:
-        """The token as ``token`` query parameter, ``X-Inkproof-Token`` header or ``inkproof_token``
-        cookie, compared in constant time (exact bytes: case matters)."""
-        candidates = list(query.get(TOKEN_PARAM, []))
-        if headers.get(TOKEN_HEADER) is not None:
-            candidates.append(headers.get(TOKEN_HEADER))
-        for raw in headers.get_all("Cookie") or []:
-            try:
-                jar = http.cookies.SimpleCookie(raw)
-            except http.cookies.CookieError:
-                continue
-            if TOKEN_COOKIE in jar:
-                candidates.append(jar[TOKEN_COOKIE].value)
-        ok = False
-        for c in candidates:
-            try:
-                ok |= hmac.compare_digest(c.encode("utf-8", "surrogateescape"), self._token_bytes)
-            except (UnicodeError, AttributeError):
-                continue
-        return ok
+    def split_token(self, path: str) -> tuple[bool, str | None]:
+        """(token in the path is right, the path after it) for ``/t/<token>/rest`` → ``/rest``;
+        (False, None) for a path without the prefix. Constant-time comparison, exact bytes."""
+        if not path.startswith(TOKEN_PREFIX):
+            return False, None
+        token, slash, rest = path[len(TOKEN_PREFIX):].partition("/")
+        return self._token_matches(token), slash + rest
+
+    def authorised(self, path_token_ok: bool, headers) -> bool:
+        """The token in the path (``split_token``) or as the ``X-Inkproof-Token`` header. No query
+        parameter (it would end up in logs and history) and no cookie (cookies ignore ports: every
+        server on 127.0.0.1 would receive it)."""
+        return path_token_ok or self._token_matches(headers.get(TOKEN_HEADER))
+
+    def _token_matches(self, candidate) -> bool:
+        if not isinstance(candidate, str):
+            return False
+        try:
+            return hmac.compare_digest(candidate.encode("utf-8", "surrogateescape"), self._token_bytes)
+        except UnicodeError:
+            return False
+
+    def same_origin(self, headers) -> bool:
+        """A state-changing request must come from this server's own page: an ``Origin`` header,
+        when sent, is ``http://127.0.0.1:PORT`` or ``http://localhost:PORT``; a
+        ``Sec-Fetch-Site`` header, when sent, is ``same-origin`` or ``none``. A browser sends
+        ``Origin`` on every POST (Fetch standard, "append a request `Origin` header"), so a
+        request with neither header is not a browser's: a script holding the token (tests, curl)."""
+        origin = headers.get("Origin")
+        if origin is not None and origin.strip().lower() not in self._allowed_origins:
+            return False
+        site = headers.get("Sec-Fetch-Site")
+        return site is None or site.strip().lower() in ("same-origin", "none")
 
     def host_allowed(self, host: str | None) -> bool:
         return host is not None and host.strip().lower() in self._allowed_hosts
@@ -613,13 +657,15 @@ class ViewServer:
                 body, hdrs = self._environment_response(env)
                 return 200, body, OCTET, hdrs
             if path == "/api/inks":
-                return 200, _json(self.post_inks(_json_body(read_body(MAX_JSON_BYTES)))), JSON, {}
+                return 200, _json(self.post_inks(_json_body(read_body(MAX_INKS_JSON_BYTES)))), JSON, {}
             if path == "/api/save-inks":
-                return 200, _json(self.save_inks(_json_body(read_body(MAX_JSON_BYTES), empty_ok=True))), JSON, {}
+                return 200, _json(self.save_inks(_json_body(read_body(MAX_INKS_JSON_BYTES), empty_ok=True))), JSON, {}
             if path == "/api/save-proof":
-                return 200, _json(self.save_proof(_json_body(read_body(MAX_JSON_BYTES), empty_ok=True))), JSON, {}
+                body = _json_body(read_body(MAX_SAVE_PROOF_JSON_BYTES), empty_ok=True)
+                return 200, _json(self.save_proof(body)), JSON, {}
             if path == "/api/report":
-                return 200, _json(self.add_report(_json_body(read_body(MAX_JSON_BYTES)))), JSON, {}
+                data = read_body(MAX_REPORT_JSON_BYTES)
+                return 200, _json(self.add_report(_json_body(data), len(data))), JSON, {}
             if path == "/api/report-pixels":
                 return 200, _json(self.add_pixels(query, read_body(MAX_BODY_BYTES))), JSON, {}
         if path in _ROUTES:
@@ -641,12 +687,17 @@ _ROUTES = {"/api/scene", "/api/dfg", "/api/frame-image", "/api/frame", "/api/env
 
 
 class _HTTPServer(ThreadingHTTPServer):
+    """One thread per connection, at most ``MAX_CONNECTIONS`` at once (one more is answered 503
+    and closed before any thread starts), ``LISTEN_BACKLOG`` connections queued by the kernel."""
+
     daemon_threads = True
     allow_reuse_address = False
     block_on_close = False
+    request_queue_size = LISTEN_BACKLOG
 
     def __init__(self, port: int, view: ViewServer):
         self.view = view
+        self._slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
         try:
             port = int(port)
             if not 0 <= port <= 65535:
@@ -658,43 +709,90 @@ class _HTTPServer(ThreadingHTTPServer):
         except OSError as e:
             raise InputError(f"cannot listen on {HOST}:{port} ({e.strerror or e})") from None
 
+    def process_request(self, request, client_address):
+        if not self._slots.acquire(blocking=False):
+            with contextlib.suppress(OSError):
+                request.settimeout(1.0)
+                request.sendall(_BUSY)
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self._slots.release()
+            raise
+
+    def process_request_thread(self, request, client_address):
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self._slots.release()
+
     def handle_error(self, request, client_address):  # a client that hung up: not our error
         if self.view.verbose:
             traceback.print_exc(file=sys.stderr)
 
 
+_BUSY = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
+         b"Content-Length: 37\r\nConnection: close\r\n\r\ntoo many connections: try again later\n")
+
+
+class _DeadlineReader(io.RawIOBase):
+    """The connection's reading side: each read waits at most until the handler's request
+    deadline (or, between requests, the idle timeout) — a bound on the whole request, where a
+    socket timeout alone bounds only each read."""
+
+    def __init__(self, sock, handler: "_Handler"):
+        self._sock, self._handler = sock, handler
+
+    def readable(self):
+        return True
+
+    def readinto(self, buffer):
+        deadline = self._handler.deadline
+        wait = CONNECTION_TIMEOUT_S if deadline is None else deadline - time.monotonic()
+        if wait <= 0:
+            raise TimeoutError("request deadline passed")
+        self._sock.settimeout(wait)
+        return self._sock.recv_into(buffer)
+
+
 class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     timeout = CONNECTION_TIMEOUT_S
+    deadline: float | None = None  # monotonic time by which the current request must be read
 
     def version_string(self):
         return "inkproof-view"
 
-    # every method goes through one gate
-    def do_GET(self):
-        self._serve("GET")
+    def setup(self):
+        super().setup()
+        self.rfile.close()  # the socket stays open: it is closed by the server after handle()
+        self.rfile = io.BufferedReader(_DeadlineReader(self.connection, self), 65536)
 
-    def do_POST(self):
-        self._serve("POST")
-
-    def do_HEAD(self):
-        self._serve("HEAD")
-
-    def do_PUT(self):
-        self._serve("PUT")
-
-    def do_DELETE(self):
-        self._serve("DELETE")
-
-    def do_OPTIONS(self):
-        self._serve("OPTIONS")
-
-    def do_PATCH(self):
-        self._serve("PATCH")
+    def handle_one_request(self):
+        """Read one request within the deadline and send *every* method through ``_serve``
+        (http.server would answer an unknown method such as TRACE with 501 before any check)."""
+        self.deadline = None
+        try:
+            if not self.rfile.peek(1):  # idle keep-alive wait: up to CONNECTION_TIMEOUT_S
+                self.close_connection = True
+                return
+            self.deadline = time.monotonic() + self.server.view.request_deadline_s
+            self.raw_requestline = self.rfile.readline(65537)
+            if len(self.raw_requestline) > 65536:
+                self.requestline = self.request_version = self.command = ""
+                self.send_error(HTTPStatus.REQUEST_URI_TOO_LONG)
+                return
+            if not self.parse_request():  # it has answered (400 / 431 / 505)
+                return
+            self._serve(self.command)
+            self.wfile.flush()
+        except (TimeoutError, ConnectionError):
+            self.close_connection = True
 
     def _serve(self, method: str) -> None:
         view: ViewServer = self.server.view
-        authorised = False
         self._body_read = False
         try:
             if not is_loopback(self.client_address[0]):
@@ -702,13 +800,22 @@ class _Handler(BaseHTTPRequestHandler):
             if not view.host_allowed(self.headers.get("Host")):
                 raise HttpError(HTTPStatus.FORBIDDEN, "wrong Host header")
             path, _, query_text = self.path.partition("?")  # as sent: no normalisation, no decoding
-            query = parse_qs(query_text, keep_blank_values=True)
-            if not view.authorised(query, self.headers):
+            path_token_ok, rest = view.split_token(path)
+            if not view.authorised(path_token_ok, self.headers):
                 raise HttpError(HTTPStatus.FORBIDDEN, "missing or wrong token")
-            authorised = True
+            if rest is not None:
+                path = rest
+            if method not in ("GET", "HEAD") and not view.same_origin(self.headers):
+                raise HttpError(HTTPStatus.FORBIDDEN, "cross-origin request refused")
             if method not in ("GET", "POST"):
                 raise HttpError(HTTPStatus.METHOD_NOT_ALLOWED, f"{method} is not allowed")
-            status, body, ctype, headers = view.dispatch(method, path, query, self.headers, self._read_body)
+            if path == "":  # /t/<token> without its slash: the page's relative URLs need it
+                location = self.path.partition("?")[0] + "/"
+                status, body, ctype, headers = 308, b"see " + location.encode() + b"\n", "text/plain; charset=utf-8", \
+                    {"Location": location}
+            else:
+                query = parse_qs(query_text, keep_blank_values=True)
+                status, body, ctype, headers = view.dispatch(method, path, query, self.headers, self._read_body)
         except HttpError as e:
             status, body, ctype, headers = e.status, (e.message + "\n").encode("utf-8"), "text/plain; charset=utf-8", {}
         except InkproofError as e:
@@ -718,9 +825,10 @@ class _Handler(BaseHTTPRequestHandler):
                 traceback.print_exc(file=sys.stderr)
             status = 500
             body, ctype, headers = f"internal error ({type(e).__name__})\n".encode("utf-8"), "text/plain; charset=utf-8", {}
-        if status >= 400 and method in ("POST", "PUT", "PATCH") and not getattr(self, "_body_read", False):
+        if status >= 400 and not self._body_read and (self.headers.get("Content-Length") not in (None, "0")
+                                                      or self.headers.get("Transfer-Encoding")):
             self.close_connection = True  # an unread body must not be taken for the next request
-        self._respond(status, body, ctype, headers, set_cookie=authorised, head=method == "HEAD")
+        self._respond(status, body, ctype, headers, head=method == "HEAD")
 
     def _read_body(self, limit: int) -> bytes:
         length = self.headers.get("Content-Length")
@@ -737,18 +845,22 @@ class _Handler(BaseHTTPRequestHandler):
         if n > limit:
             raise HttpError(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"body of {n} bytes is over the {limit} byte limit")
         chunks, left = [], n
-        while left > 0:
-            chunk = self.rfile.read(min(left, 1 << 20))
-            if not chunk:
-                raise HttpError(HTTPStatus.BAD_REQUEST, "body ended early")
-            chunks.append(chunk)
-            left -= len(chunk)
+        try:
+            while left > 0:
+                chunk = self.rfile.read(min(left, 1 << 20))
+                if not chunk:
+                    raise HttpError(HTTPStatus.BAD_REQUEST, "body ended early")
+                chunks.append(chunk)
+                left -= len(chunk)
+        except TimeoutError:
+            raise HttpError(HTTPStatus.REQUEST_TIMEOUT,
+                            f"the request was not read within {self.server.view.request_deadline_s:g} s") from None
         self._body_read = True
         return b"".join(chunks)
 
-    def _respond(self, status: int, body: bytes, ctype: str, headers: dict, *, set_cookie: bool, head=False):
-        view: ViewServer = self.server.view
+    def _respond(self, status: int, body: bytes, ctype: str, headers: dict, *, head=False):
         try:
+            self.connection.settimeout(CONNECTION_TIMEOUT_S)  # writing: not bound by the read deadline
             self.send_response(status)
             self.send_header("Content-Type", ctype)
             self.send_header("Content-Length", str(len(body)))
@@ -758,8 +870,6 @@ class _Handler(BaseHTTPRequestHandler):
             self.send_header("Referrer-Policy", "no-referrer")
             self.send_header("Cross-Origin-Opener-Policy", "same-origin")
             self.send_header("Cross-Origin-Resource-Policy", "same-origin")
-            if set_cookie:
-                self.send_header("Set-Cookie", f"{TOKEN_COOKIE}={view.token}; HttpOnly; SameSite=Strict; Path=/")
             for k, v in headers.items():
                 self.send_header(k, v)
             if self.close_connection:
@@ -767,14 +877,14 @@ class _Handler(BaseHTTPRequestHandler):
             self.end_headers()
             if not head:
                 self.wfile.write(body)
-        except (BrokenPipeError, ConnectionResetError):
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
             self.close_connection = True
 
     def send_error(self, code, message=None, explain=None):
         """http.server's own refusals (malformed request line, headers too long): one line, no HTML."""
         self.close_connection = True
         text = (" ".join(str(message or HTTPStatus(code).phrase).split()) + "\n").encode("utf-8")
-        self._respond(int(code), text, "text/plain; charset=utf-8", {}, set_cookie=False)
+        self._respond(int(code), text, "text/plain; charset=utf-8", {})
 
     def log_message(self, format, *args):
         self.server.view.log(f"{self.client_address[0]} {format % args}")
@@ -796,6 +906,8 @@ def _json_body(data: bytes, *, empty_ok: bool = False) -> dict:
         obj = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise InputError(f"body is not JSON ({type(e).__name__})") from None
+    except RecursionError:
+        raise InputError("body is JSON nested too deeply") from None
     if not isinstance(obj, dict):
         raise InputError("body must be a JSON object")
     return obj

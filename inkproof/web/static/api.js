@@ -1,15 +1,8 @@
 // Requests to the local inkproof server (docs/viewer.md, Endpoints).
 //
-// Every request carries the run's token as the X-Inkproof-Token header. The token is read once
-// from the page's own URL (?token=…); the server's cookie covers what cannot set headers (module
-// imports, <img>), the header covers everything this module sends.
-
-const TOKEN = new URLSearchParams(location.search).get('token') ?? '';
-
-/** Headers for a request: the token plus `extra`. */
-export function authHeaders(extra = {}) {
-  return { 'X-Inkproof-Token': TOKEN, ...extra };
-}
+// The page lives at /t/<token>/ and every URL here is relative ('api/scene'), so each request
+// carries the run's token in its path, as the module imports and the stylesheet do. No cookie,
+// no header: a cookie would reach every server on 127.0.0.1 (cookies ignore ports).
 
 /** An Error for a non-2xx answer, with the server's one-line reason. */
 async function failure(method, url, response) {
@@ -20,9 +13,9 @@ async function failure(method, url, response) {
   return error;
 }
 
-/** fetch with the token; resolves to the Response, rejects on a non-2xx status. */
+/** fetch (relative to the page: the token is in its path); resolves to the Response, rejects on a non-2xx status. */
 export async function request(url, { method = 'GET', headers = {}, body } = {}) {
-  const response = await fetch(url, { method, headers: authHeaders(headers), body, cache: 'no-store' });
+  const response = await fetch(url, { method, headers, body, cache: 'no-store', credentials: 'omit' });
   if (!response.ok) throw await failure(method, url, response);
   return response;
 }

@@ -73,7 +73,7 @@ async function main() {
     fail(error);
     return;
   }
-  const scene = await api.getJSON('/api/scene');
+  const scene = await api.getJSON('api/scene');
   state.scene = scene;
   state.viewModel = scene.view_model;
   state.clamp = scene.clamp;
@@ -215,12 +215,12 @@ function startPointer() {
  */
 async function useFrameImage() {
   state.camera = 'off';
-  const blob = await (await api.request('/api/frame-image')).blob();
+  const blob = await (await api.request('api/frame-image')).blob();
   const image = new Image();
   image.src = URL.createObjectURL(blob);
   await image.decode();
   state.frameImage = image;
-  const answer = await (await api.request('/api/frame?still=1', {
+  const answer = await (await api.request('api/frame?still=1', {
     method: 'POST', headers: { 'Content-Type': blob.type || 'image/png', 'X-Frame-Time': performance.now().toFixed(3) }, body: blob,
   })).json();
   state.frameLight = answer.light;
@@ -270,10 +270,10 @@ async function loadCube(value) {
   let response;
   if (value === 'uploaded') {
     const { file } = state.uploaded;
-    response = await api.postBytes('/api/environment', file, { 'X-Filename': file.name });
+    response = await api.postBytes('api/environment', file, { 'X-Filename': file.name });
   } else {
     const name = value === 'file' ? 'file' : value.slice('preset:'.length);
-    response = await api.request(`/api/environment/${encodeURIComponent(name)}`);
+    response = await api.request(`api/environment/${encodeURIComponent(name)}`);
   }
   const entry = { ...(await api.environmentFrom(response)), faceSize: Number(response.headers.get('X-Inkproof-Face-Size') ?? faceSize) };
   state.cubes.set(value, entry);
@@ -313,7 +313,7 @@ async function sendInks() {
   state.inksInFlight = true;
   try {
     const previousFaceSize = state.scene.face_size;
-    const scene = await api.postJSON('/api/inks', { inks: state.inks, separations: state.separations });
+    const scene = await api.postJSON('api/inks', { inks: state.inks, separations: state.separations });
     state.scene = scene;
     await state.renderer.setLayers(scene);
     const cubeBased = !['webcam', 'frame'].includes(state.environment);
@@ -362,7 +362,7 @@ const handlers = {
   async saveProof() {
     try {
       ui.showPath('save-proof-path', 'saving…');
-      const { path } = await api.postJSON('/api/save-proof', proofRequest());
+      const { path } = await api.postJSON('api/save-proof', proofRequest());
       ui.showPath('save-proof-path', path);
     } catch (error) {
       ui.showPath('save-proof-path', '');
@@ -371,7 +371,7 @@ const handlers = {
   },
   async saveInks() {
     try {
-      const { path } = await api.postJSON('/api/save-inks', { inks: state.inks });
+      const { path } = await api.postJSON('api/save-inks', { inks: state.inks });
       ui.showPath('save-inks-path', path);
     } catch (error) {
       fail(error);
@@ -532,9 +532,9 @@ async function report(pixels, now) {
   const canvas = ui.$('proof');
   const t = timing(now);
   await api.postBytes(
-    `/api/report-pixels?name=${encodeURIComponent(sw.report)}&width=${canvas.width}&height=${canvas.height}`, pixels,
+    `api/report-pixels?name=${encodeURIComponent(sw.report)}&width=${canvas.width}&height=${canvas.height}`, pixels,
   );
-  await api.postJSON('/api/report', {
+  await api.postJSON('api/report', {
     name: sw.report,
     fps: t.fps,
     render_ms_p50: percentile(state.renderMs, 0.5),
@@ -573,7 +573,7 @@ function fail(error) {
   const name = state.switches?.report;
   if (name && !state.reported) {
     state.reported = true;
-    api.postJSON('/api/report', { name, error: message, camera: state.camera, notice: ui.noticeText() })
+    api.postJSON('api/report', { name, error: message, camera: state.camera, notice: ui.noticeText() })
       .catch((e) => console.error(e));
   }
 }

@@ -160,7 +160,7 @@ export class FramePoster {
     try {
       if (!blob) throw new Error('the browser could not encode the camera frame as JPEG');
       this.posted += 1;
-      const response = await request('/api/frame', {
+      const response = await request('api/frame', {
         method: 'POST',
         headers: { 'Content-Type': 'image/jpeg', 'X-Frame-Time': captureTimeMs.toFixed(3) },
         body: blob,

@@ -9,7 +9,7 @@ const VERSION = '#version 300 es\n';
 
 export async function loadSources(fetchText, names, vertices = ['fullscreen']) {
   const files = ['common.glsl', ...vertices.map((v) => `${v}.vert`), ...names.map((n) => `${n}.frag`)];
-  const texts = await Promise.all(files.map((f) => fetchText(`/shaders/${f}`)));
+  const texts = await Promise.all(files.map((f) => fetchText(`shaders/${f}`)));
   const out = {};
   files.forEach((f, i) => { out[f] = texts[i]; });
   return out;
