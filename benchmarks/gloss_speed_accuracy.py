@@ -57,7 +57,7 @@ from _common import require_matplotlib  # noqa: E402  (benchmarks/_common.py)
 
 from inkproof.color import icc  # noqa: E402
 from inkproof.color.clamp import clamp_highlights  # noqa: E402
-from inkproof.gloss import dfg, kernel, reference  # noqa: E402
+from inkproof.gloss import dfg, kernel, reference, shading  # noqa: E402
 from inkproof.gloss.environment import environment_from_frame  # noqa: E402
 
 #: The paper's speed: 15 fps at 512 × 384 (Core 2 Duo, Flash) — drawn for scale.
@@ -259,6 +259,20 @@ def main(argv=None) -> int:
         kernel.add_gloss(buf, px5, env, EYE_MM)
         t5 = best_time(lambda: kernel.add_gloss(buf, px5, env, EYE_MM), reps_a4 + 2)
         t_full = best_time(lambda: kernel.add_gloss(buf, pixels["a4"], env, EYE_MM), reps_a4 + 2)
+        # the numpy reference path (gloss.shading.specular, the paper's method, no numba kernel)
+        # on 200 000 pixels: a per-pixel Python loop would take seconds (this figure replaced a
+        # wall-clock assertion in tests/test_shading.py)
+        rng = np.random.default_rng(9)
+        n_np = 200_000
+        tilt = np.column_stack([rng.normal(0, 0.1, (n_np, 2)), np.ones(n_np)]).astype(np.float32)
+        np_args = dict(normals=tilt / np.linalg.norm(tilt, axis=1, keepdims=True),
+                       views=shading.view_vectors(np.column_stack([rng.uniform(-100, 100, (n_np, 2)),
+                                                                   np.zeros(n_np)]).astype(np.float32),
+                                                  np.float32([0, 0, 500])),
+                       f0=np.full((n_np, 3), 0.9, np.float32), roughness=np.full(n_np, 0.3, np.float32),
+                       environment=env)
+        shading.specular(**np_args)
+        t_numpy = best_time(lambda: shading.specular(**np_args), 3)
         progress.advance(task)
 
     # --- edge of best accuracy for time (at 512 × 384) ---------------------------------------
@@ -321,6 +335,7 @@ def main(argv=None) -> int:
         "paper_de00_p95": round(p["de00_p95"], 3),
         "paper_shade_ms_512x384": round(p["ms_512"], 3),
         "metallic5_over_full_gloss_time": round(t5 / t_full, 3),
+        "specular_numpy_ms_200k": round(1e3 * t_numpy, 1),
         "default_on_edge": bool(d["on_edge"]),
         "default": default_key,
         "prefilter_ms": {str(f): round(v, 1) for f, v in prefilter_ms.items()},

@@ -60,21 +60,21 @@ UNLOCKED_FLAGS = ("--disable-frame-rate-limit", "--disable-gpu-vsync")
 #: Content-Security-Policy allows no inline script or style, so the script is its own file).
 PROFILE_PAGE = """<!doctype html><meta charset="utf-8"><title>inkproof renderer passes</title>
 <body><canvas id="c"></canvas><video id="v" muted playsinline></video>
-<script type="module" src="/static/profile.js"></script>
+<script type="module" src="static/profile.js"></script>
 """
-PROFILE_SCRIPT = """import { createRenderer } from '/static/gl/renderer.js';
-import { FrameGrabber, cameraConstraints } from '/static/camera.js';
+PROFILE_SCRIPT = """import { createRenderer } from './gl/renderer.js';
+import { FrameGrabber, cameraConstraints } from './camera.js';
 const q = new URLSearchParams(location.search);
-const token = q.get('token');
+// relative URLs: the page is at /t/<token>/, so every request carries the token in its path
 const get = async (url, kind) => {
-  const r = await fetch(url, { headers: { 'X-Inkproof-Token': token } });
+  const r = await fetch(url);
   if (!r.ok) throw new Error(`${url}: ${r.status}`);
   return kind === 'text' ? r.text() : kind === 'json' ? r.json() : r.arrayBuffer();
 };
-const post = (body) => fetch('/api/report', { method: 'POST', headers: { 'X-Inkproof-Token': token,
-  'Content-Type': 'application/json' }, body: JSON.stringify(body) });
+const post = (body) => fetch('api/report', { method: 'POST', headers: { 'Content-Type': 'application/json' },
+  body: JSON.stringify(body) });
 try {
-  const scene = await get('/api/scene', 'json');
+  const scene = await get('api/scene', 'json');
   const [cw, ch] = q.get('canvas').split('x').map(Number);
   const canvas = document.getElementById('c');
   canvas.width = cw; canvas.height = ch;
@@ -153,7 +153,7 @@ def percentile(values, q):
 def run_page(job: Path, video: Path, canvas: tuple[int, int], frames: int, extra_flags=()) -> dict:
     srv = ViewServer.for_job(job, {}, webcam=True).start()
     try:
-        url = f"{srv.url}&canvas={canvas[0]}x{canvas[1]}&report=fps&frames={frames}"
+        url = f"{srv.url}?canvas={canvas[0]}x{canvas[1]}&report=fps&frames={frames}"
         t0 = time.perf_counter()
         with launch(url, video=video, window=(canvas[0] + 400, canvas[1] + 200), extra_flags=extra_flags) as browser:
             try:
@@ -178,7 +178,7 @@ def run_passes(job: Path, video: Path, canvas: tuple[int, int], reps: int, extra
         (static / "profile.js").write_text(PROFILE_SCRIPT)
         srv = ViewServer.for_job(job, {}, webcam=True, static_dir=static).start()
         try:
-            url = f"{srv.url}&canvas={canvas[0]}x{canvas[1]}&reps={reps}"
+            url = f"{srv.url}?canvas={canvas[0]}x{canvas[1]}&reps={reps}"
             with launch(url, video=video, window=(canvas[0] + 400, canvas[1] + 200), extra_flags=extra_flags) as browser:
                 try:
                     report = srv.wait_report("passes", REPORT_TIMEOUT_S)

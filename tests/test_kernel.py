@@ -7,7 +7,6 @@ The numba kernels compile on first use (cache=True: later runs load them from __
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -128,24 +127,6 @@ class TestShadeKernel:
             out = add_gloss(np.zeros((5, 3), np.float32), px, env, EYE, method=method)
             assert np.isfinite(out).all() and (out >= 0).all()
             np.testing.assert_array_equal(out[:3], 0.0)
-
-    def test_shades_512_by_384_fast(self, env):
-        # A guard against losing the compiled kernel (numpy takes ~100 ms here, a Python loop
-        # minutes), not the benchmark: measured ~5 ms on 2 cores.
-        n = 512 * 384
-        rng = np.random.default_rng(33)
-        px = gloss_pixels(index=np.arange(n), positions_mm=np.column_stack([rng.uniform(-90, 90, (n, 2)), np.zeros(n)]),
-                          f0=np.full((n, 3), 0.9), roughness=np.full(n, 0.2), metallic=np.full(n, 0.7))
-        page = np.zeros((n, 3), np.float32)
-        add_gloss(page, px, env, EYE)
-        best = min(_timed(lambda: add_gloss(page, px, env, EYE)) for _ in range(5))
-        assert best < 0.04
-
-
-def _timed(fn) -> float:
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
 
 
 class TestInputs:

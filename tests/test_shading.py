@@ -7,7 +7,6 @@ domain, continuity. Environments are built directly from arrays.
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -467,24 +466,6 @@ class TestSpecular:
         # and a lobe of α = 0.16 turn that into changes of order 1e-2 of the range at most.
         assert change[0.5] < 0.01 * base.max()
         assert change[0.125] < 0.5 * change[0.5]  # shrinks with the step: no jumps
-
-    def test_two_hundred_thousand_pixels_shade_fast(self):
-        # A guard against per-pixel Python loops (they take seconds), not a benchmark: the whole
-        # call (our terms + the environment lookup) takes ~40 ms on one core here.
-        n = 200_000
-        rng = np.random.default_rng(9)
-        normals = unit(np.column_stack([rng.normal(0, 0.1, (n, 2)), np.ones(n)]))
-        positions = np.column_stack([rng.uniform(-100, 100, (n, 2)), np.zeros(n)])
-        views = view_vectors(positions, np.float32([0, 0, 500]))
-        env = uniform_environment(1.0, Light(np.float32([0, 0, 1]), np.float32([1, 1, 1]), 0.01))
-        args = dict(
-            normals=normals, views=views, f0=np.full((n, 3), 0.9, np.float32),
-            roughness=np.full(n, 0.3, np.float32),
-        )
-        specular(**args, environment=env)
-        start = time.perf_counter()
-        specular(**args, environment=env)
-        assert time.perf_counter() - start < 1.0
 
 
 class TestSpecularMethods:

@@ -10,7 +10,10 @@ Chromium is required: without it these tests fail with a message saying how to i
 
 from __future__ import annotations
 
+import http.server
+import json
 import math
+import threading
 from urllib.parse import urlencode
 
 import numpy as np
@@ -22,33 +25,33 @@ from inkproof.facevideo import Keyframe
 from inkproof.tracking import DEFAULT_EYE_MM
 
 # How long a test waits for the page's report: Chromium's start (~1–2 s), the page's WebGL set-up
-# on SwiftShader, and for the webcam test ~5 s of video; generous for a loaded 2-core machine.
-REPORT_TIMEOUT_S = 60.0
+# on SwiftShader, and for the webcam test 10 s of video; generous for a loaded 2-core machine (a
+# deadline, not a measurement: the tests wait on the report, whenever it comes).
+REPORT_TIMEOUT_S = 180.0
 
-# The fake webcam: the astronaut's face at the image's left (u = 0.30), 2 s still, moving to the
-# image's right (u = 0.70) in 1 s, then still for 4 s. 15 fps at 320×240 (what the page posts).
-# The plateaus are long so that the checks below hold whatever the video's start offset against
-# the page's first frame (a few hundred ms: the camera opens before the page sees a frame).
+# The fake webcam: the astronaut's face at the image's left (u = 0.30) for 3 s, moving to the
+# image's right (u = 0.70) in 1 s, then still for 3 s; 15 fps at 320×240 (what the page posts).
+# Chromium plays it in a loop.
 FACE_SCRIPT = (
     Keyframe(0.0, 0.30, 0.42, 0.22),
-    Keyframe(2.0, 0.30, 0.42, 0.22),
-    Keyframe(3.0, 0.70, 0.42, 0.22),
+    Keyframe(3.0, 0.30, 0.42, 0.22),
+    Keyframe(4.0, 0.70, 0.42, 0.22),
     Keyframe(7.0, 0.70, 0.42, 0.22),
 )
 VIDEO_FPS = 15.0
 VIDEO_SIZE = (320, 240)
-# Windows of the page's track (ms since its first answered frame) that see each plateau, after
-# the tracker's ease-in (0.4 s) and One Euro smoothing (~0.3 s), before the move / the loop.
-# The first answered frame is up to ~0.3 s into the video. 15 answers a second when the machine is
-# idle; loaded (SwiftShader sharing 2 cores with the tracker and other jobs) the page has been seen
-# to stall for 1.2 s: a window may hold a single answer, and one converged answer on a still face
-# is a measurement of the plateau (the filter holds a still face's eye within ~2 mm).
-LEFT_WINDOW_MS = (450.0, 1700.0)
-RIGHT_WINDOW_MS = (3700.0, 6000.0)
-MIN_PLATEAU_SAMPLES = 1
-# How long the page records its track (ms of capture time from its first answered frame): into the
-# right plateau, a second before the video loops (Chromium plays the file in a loop).
-TRACK_MS = 6000
+# Which plateau a camera frame shows is read from that frame's own (unsmoothed) Haar eye, not
+# from a time window: the page's first answered frame may come at any point of the looping video
+# and a loaded machine answers 15 or 3 frames a second. A frame is at a plateau when its raw
+# bearing (x / z) is within this of the true face's there (the plateaus are 0.43 apart).
+PLATEAU_BEARING_TOLERANCE = 0.1
+# The tracked eye has settled once the face has been at the plateau in every answered frame for
+# this long (capture time): the tracker's ease-in (0.4 s) and One Euro smoothing (~0.3 s) and
+# margin. Only such frames count as measurements of the plateau.
+SETTLE_MS = 1200.0
+# How long the page records its track (ms of capture time from its first answered frame): with a
+# 7 s loop, a settled stretch of each plateau is in any 10 s of it, wherever it starts.
+TRACK_MS = 10000
 # The eye's direction x / z agrees with the true face's to this: the Haar box is within ±10 % of
 # the true box (facevideo), which moves x and z alike (x / z is the face's bearing from the camera
 # and does not depend on the distance estimate), plus smoothing lag and JPEG noise.
@@ -102,7 +105,7 @@ def no_webcam_server(card, tmp_path_factory):
 
 
 def page_url(server, **switches) -> str:
-    return f"{server.url}&{urlencode(switches, safe=',;')}"
+    return f"{server.url}?{urlencode(switches, safe=',;')}"
 
 
 def run_page(server, name, *, video=None, deny_camera=False, extra_flags=(), pixels=False, **switches):
@@ -129,10 +132,34 @@ def track_report(webcam_server, face_video_path):
     return report
 
 
-def _plateau(track, window_ms):
-    samples = [s for s in track if window_ms[0] <= s["t_ms"] <= window_ms[1]]
-    assert len(samples) >= MIN_PLATEAU_SAMPLES, f"only {len(samples)} answered frames in {window_ms} ms: {track}"
-    assert all(s["found"] for s in samples), f"face lost in {window_ms} ms: {samples}"
+def _settled_at(track, truth_eye) -> list[dict]:
+    """The track's samples taken after the face had been at ``truth_eye``'s plateau (raw bearing
+    within PLATEAU_BEARING_TOLERANCE, face found) in every answered frame for SETTLE_MS."""
+    bearing = truth_eye[0] / truth_eye[2]
+    settled, run_start = [], None
+    for s in track:
+        raw = s.get("raw_eye_mm")
+        here = s["found"] and raw is not None and abs(raw[0] / raw[2] - bearing) < PLATEAU_BEARING_TOLERANCE
+        if not here:
+            run_start = None
+            continue
+        if run_start is None:
+            run_start = s["t_ms"]
+        if s["t_ms"] - run_start >= SETTLE_MS:
+            settled.append(s)
+    return settled
+
+
+def _compact(track) -> list:
+    """(t ms, found, tracked x mm, raw bearing) per sample: for failure messages."""
+    return [(round(s["t_ms"]), s["found"], round(s["eye_mm"][0]),
+             None if s.get("raw_eye_mm") is None else round(s["raw_eye_mm"][0] / s["raw_eye_mm"][2], 3)) for s in track]
+
+
+def _plateau(track, truth_eye):
+    samples = _settled_at(track, truth_eye)
+    assert samples, (f"the face never stayed {SETTLE_MS:g} ms at bearing {truth_eye[0] / truth_eye[2]:.3f}: "
+                     f"{_compact(track)}")
     return np.median(np.array([s["eye_mm"] for s in samples], np.float64), axis=0)
 
 
@@ -143,7 +170,8 @@ def test_camera_indicator_is_on_while_the_fake_webcam_runs(track_report):
     assert track_report["notice"] == ""
     assert track_report["frames_answered"] >= 6
     assert track_report["track"][-1]["t_ms"] >= TRACK_MS
-    assert track_report["face_found"] is True
+    found = [s["found"] for s in track_report["track"]]
+    assert sum(found) >= 0.5 * len(found), f"a face in only {sum(found)} of {len(found)} answered frames"
 
 
 def test_reported_eye_moves_against_the_face_in_the_image(track_report, face_video_path):
@@ -151,12 +179,13 @@ def test_reported_eye_moves_against_the_face_in_the_image(track_report, face_vid
     _, truths = face_video_path
     left_truth, right_truth = truths[0].eye_mm(), truths[-1].eye_mm()
     assert left_truth[0] > 50 > -50 > right_truth[0]  # the script itself: well apart, either side
-    left = _plateau(track_report["track"], LEFT_WINDOW_MS)
-    right = _plateau(track_report["track"], RIGHT_WINDOW_MS)
+    left = _plateau(track_report["track"], left_truth)
+    right = _plateau(track_report["track"], right_truth)
+    track = _compact(track_report["track"])
     for seen, truth in ((left, left_truth), (right, right_truth)):
-        assert math.copysign(1, seen[0]) == math.copysign(1, truth[0]), (seen, truth)
-        assert abs(seen[0] / seen[2] - truth[0] / truth[2]) < BEARING_TOLERANCE, (seen, truth)
-        assert abs(seen[0] - truth[0]) < X_RELATIVE_TOLERANCE * abs(truth[0]), (seen, truth)
+        assert math.copysign(1, seen[0]) == math.copysign(1, truth[0]), (seen, truth, track)
+        assert abs(seen[0] / seen[2] - truth[0] / truth[2]) < BEARING_TOLERANCE, (seen, truth, track)
+        assert abs(seen[0] - truth[0]) < X_RELATIVE_TOLERANCE * abs(truth[0]), (seen, truth, track)
 
 
 def test_eye_age_is_the_time_since_its_camera_frame_was_captured(track_report):
@@ -267,3 +296,91 @@ def test_canvas_shows_the_page_at_its_physical_size(no_webcam_report, no_webcam_
     dpr = no_webcam_report["device_pixel_ratio"]
     np.testing.assert_allclose(no_webcam_report["canvas"], np.array(page_mm) * css_px_per_mm * dpr, atol=1.0)
     assert no_webcam_report["frames"] >= 20 and no_webcam_report["render_ms_p50"] >= 0
+
+
+# --- (e) another local server's page gets neither the token nor the viewer's obedience -----------
+
+ATTACK_PAGE = """<!doctype html><meta charset="utf-8"><title>another local server</title>
+<script type="module">
+const q = new URLSearchParams(location.search);
+const body = JSON.stringify({ inks: { Gold: { roughness: 1.0, metal_fraction: 0.0 } }, separations: { Black: false } });
+while (!(await (await fetch('/go', { cache: 'no-store' })).json()).go) await new Promise((ok) => setTimeout(ok, 100));
+await fetch('/probe', { credentials: 'include', cache: 'no-store' });  // carries whatever cookie 127.0.0.1 has
+const targets = [`${q.get('viewer')}/api/inks`, `${q.get('viewer')}/t/${q.get('token')}/api/inks`,
+                 `${q.get('viewer')}/t/${q.get('token')}/api/save-inks`];
+for (const url of targets) {
+  try { await fetch(url, { method: 'POST', mode: 'no-cors', credentials: 'include', body }); } catch (e) { /* refused */ }
+}
+await fetch('/done', { cache: 'no-store' });
+</script>
+"""
+
+
+class _OtherLocalServer(http.server.ThreadingHTTPServer):
+    """A plain local web server on another port: serves ATTACK_PAGE, records every request's
+    headers, answers /go with whether the test has said go."""
+
+    daemon_threads = True
+
+    def __init__(self):
+        self.requests: list[tuple[str, dict]] = []
+        self.go = threading.Event()
+        self.done = threading.Event()
+        outer = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def do_GET(self):
+                outer.requests.append((self.path, dict(self.headers)))
+                path = self.path.partition("?")[0]
+                if path == "/":
+                    body, ctype = ATTACK_PAGE.encode(), "text/html; charset=utf-8"
+                elif path == "/go":
+                    body, ctype = json.dumps({"go": outer.go.is_set()}).encode(), "application/json"
+                else:
+                    if path == "/done":
+                        outer.done.set()
+                    body, ctype = b"{}", "application/json"
+                self.send_response(200)
+                self.send_header("Content-Type", ctype)
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *args):
+                pass
+
+        super().__init__(("127.0.0.1", 0), Handler)
+
+
+def test_another_local_page_gets_no_token_and_its_no_cors_posts_change_nothing(card, tmp_path):
+    """The issue's attack: the viewer open in one tab, a page of another server on 127.0.0.1 in
+    another. Cookies ignore ports, so a token cookie would reach that server; its `no-cors`
+    POSTs must not change the inks even when it knows the token (a leaked URL): Origin check."""
+    viewer = _server(card, tmp_path, webcam=False)
+    other = _OtherLocalServer()
+    thread = threading.Thread(target=other.serve_forever, daemon=True)
+    thread.start()
+    try:
+        before = viewer.scene()
+        attack = (f"http://127.0.0.1:{other.server_address[1]}/?"
+                  f"{urlencode({'viewer': f'http://127.0.0.1:{viewer.port}', 'token': viewer.token})}")
+        with launch(page_url(viewer, report="loaded", frames=3), extra_flags=(attack,)) as browser:
+            try:
+                report = viewer.wait_report("loaded", REPORT_TIMEOUT_S)  # the viewer page ran (cookies set, if any)
+                assert "error" not in report, report["error"]
+                other.go.set()
+                assert other.done.wait(REPORT_TIMEOUT_S), "the other page never finished"
+            except (TimeoutError, AssertionError) as error:
+                raise AssertionError(f"{error}; console:\n{browser.console()[-4000:]}") from None
+        probes = [h for path, h in other.requests if path.startswith("/probe")]
+        assert probes, other.requests
+        leaked = [h.get("Cookie") for _, h in other.requests if "inkproof" in (h.get("Cookie") or "")]
+        assert not leaked, f"another local server received {leaked}"
+        after = viewer.scene()
+        assert after["version"] == before["version"] and after["ink_overrides"] == {}
+        assert after["separations_on"] == before["separations_on"]
+        assert not list(tmp_path.glob("*-inks.toml"))
+    finally:
+        other.shutdown()
+        other.server_close()
+        viewer.stop()

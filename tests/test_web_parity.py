@@ -101,7 +101,7 @@ def page_pixels(srv: ViewServer, eye, name: str, *, freeze: bool = True) -> np.n
     environment the frozen frame (or, without ``freeze``, the scene's environment); fails with the
     page's console when no report comes."""
     eye_arg = ",".join(f"{v:g}" for v in eye)
-    url = f"{srv.url}{'&freeze=1' if freeze else ''}&eye={eye_arg}&scale=1&report={name}"
+    url = f"{srv.url}?{'freeze=1&' if freeze else ''}eye={eye_arg}&scale=1&report={name}"
     with launch(url) as browser:
         try:
             # the page posts the pixels, then its report (or only a report when it fails)

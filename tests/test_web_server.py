@@ -539,6 +539,57 @@ def test_an_uploaded_hdr_decodes_in_memory_to_the_preset_it_came_from(srv):
     assert request(srv, "POST", "/api/environment", body=b"GIF89a...")[0] == 400
 
 
+def test_an_uploaded_hdr_needs_no_temporary_file(srv, monkeypatch, tmp_path):
+    """OpenCV's imdecode writes a Radiance file to a temporary file first (OPENCV_TEMP_PATH or
+    /tmp); with no temporary folder to write to, the upload must still decode — in memory."""
+    face = srv.scene()["face_size"]
+    data = (ROOT / "profiles" / "environments" / "studio_small_03_1k.hdr").read_bytes()
+    preset = envmod.load_environment("studio", face_size=face)
+    monkeypatch.setenv("OPENCV_TEMP_PATH", str(tmp_path / "missing"))
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "missing"))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "missing"))
+    status, headers, body = request(srv, "POST", "/api/environment", body=data, headers={"X-Filename": "my.hdr"})
+    assert status == 200, body
+    np.testing.assert_allclose(f16(body, (6, face, face, 4))[..., :3], preset.levels[0], rtol=F16_RTOL, atol=F16_ATOL)
+
+
+@pytest.fixture(scope="module")
+def huge_exr(tmp_path_factory) -> Path:
+    """A 16384 × 8192 OpenEXR (134 Mpx: 0.8 GB as half floats, 1.6 GB as the float32 the reader
+    makes) that is ~4 MB on disk: one constant channel, RLE-compressed, written in bands."""
+    import OpenImageIO as oiio
+
+    path = tmp_path_factory.mktemp("exr") / "huge.exr"
+    width, height, band = 16384, 8192, 256
+    spec = oiio.ImageSpec(width, height, 1, oiio.HALF)
+    spec.attribute("compression", "rle")
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec), oiio.geterror()
+    rows = np.full((band, width, 1), 0.5, np.float16)
+    for y in range(0, height, band):
+        assert out.write_scanlines(y, y + band, 0, rows), out.geterror()
+    out.close()
+    assert path.stat().st_size < 8 * 2 ** 20
+    return path
+
+
+def test_an_oversized_exr_upload_is_refused_from_its_header(srv, huge_exr):
+    status, _, body = request(srv, "POST", "/api/environment", body=huge_exr.read_bytes(),
+                              headers={"X-Filename": "huge.exr"})
+    assert status == 400
+    assert one_line(body).startswith("huge.exr: image is 16384×8192 px, larger than the 16777216 px limit")
+
+
+def test_an_oversized_env_file_is_a_one_line_exit_2_naming_it(huge_exr, tmp_path):
+    for argv in (["proof", str(CARD), "--env", str(huge_exr), "-o", str(tmp_path / "p.png")],
+                 ["view", str(CARD), "--env", str(huge_exr), "--no-open", "--out", str(tmp_path)]):
+        out, err = io.StringIO(), io.StringIO()
+        assert cli.main(argv, stdout=out, stderr=err) == 2, err.getvalue()
+        assert err.getvalue().count("\n") == 1 and str(huge_exr) in err.getvalue(), err.getvalue()
+        assert "16384×8192 px, larger than the 16777216 px limit" in err.getvalue()
+    assert list(tmp_path.iterdir()) == []
+
+
 # ----------------------------------------------------------------------------------------------
 # camera frames
 # ----------------------------------------------------------------------------------------------

@@ -249,6 +249,7 @@ function cameraAnswer(answer, captureTime) {
     state.track.push({
       t_ms: captureTime - state.firstCaptureTime,
       eye_mm: answer.eye_mm,
+      raw_eye_mm: answer.raw_eye_mm,
       found: answer.found,
       age_ms: performance.now() - captureTime,
     });

@@ -19,8 +19,9 @@ function numbers(text, count, what) {
  *   canvas=WxH      canvas forced to W×H device pixels
  *   report=NAME     after `frames` rendered frames post /api/report (+ /api/report-pixels)
  *   frames=N        how many frames before the report (default 30)
- *   track=MS        with report: record every answered camera frame's eye for MS milliseconds
- *                   of capture time from the first, then report, with the series as `track`
+ *   track=MS        with report: record every answered camera frame's eye (tracked and raw)
+ *                   for MS milliseconds of capture time from the first, then report, with the
+ *                   series as `track`
  *                   (no camera: after `frames` rendered frames, with an empty series)
  *   pointer=fx,fy;… with report: after the first frame, move the pointer to these fractions of
  *                   the view area, one per rendered frame (synthetic PointerEvents through the
