@@ -304,6 +304,7 @@ ATTACK_PAGE = """<!doctype html><meta charset="utf-8"><title>another local serve
 <script type="module">
 const q = new URLSearchParams(location.search);
 const body = JSON.stringify({ inks: { Gold: { roughness: 1.0, metal_fraction: 0.0 } }, separations: { Black: false } });
+window.open(q.get('page'), '_blank');  // the viewer in another tab of the same browser profile
 while (!(await (await fetch('/go', { cache: 'no-store' })).json()).go) await new Promise((ok) => setTimeout(ok, 100));
 await fetch('/probe', { credentials: 'include', cache: 'no-store' });  // carries whatever cookie 127.0.0.1 has
 const targets = [`${q.get('viewer')}/api/inks`, `${q.get('viewer')}/t/${q.get('token')}/api/inks`,
@@ -363,8 +364,10 @@ def test_another_local_page_gets_no_token_and_its_no_cors_posts_change_nothing(c
     try:
         before = viewer.scene()
         attack = (f"http://127.0.0.1:{other.server_address[1]}/?"
-                  f"{urlencode({'viewer': f'http://127.0.0.1:{viewer.port}', 'token': viewer.token})}")
-        with launch(page_url(viewer, report="loaded", frames=3), extra_flags=(attack,)) as browser:
+                  + urlencode({"viewer": f"http://127.0.0.1:{viewer.port}", "token": viewer.token,
+                               "page": page_url(viewer, report="loaded", frames=3)}))
+        # headless Chromium opens one URL: the other server's page, which opens the viewer's
+        with launch(attack, extra_flags=("--disable-popup-blocking",)) as browser:
             try:
                 report = viewer.wait_report("loaded", REPORT_TIMEOUT_S)  # the viewer page ran (cookies set, if any)
                 assert "error" not in report, report["error"]

@@ -16,6 +16,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import cv2
@@ -25,7 +26,7 @@ import pytest
 from inkproof import cli, render
 from inkproof.gloss import dfg, environment as envmod
 from inkproof.web.server import (CSP, MAX_BODY_BYTES, MAX_FRAME_BYTES, MAX_INKS_JSON_BYTES, MAX_REPORT_JSON_BYTES,
-                                 MAX_REPORT_STORE_BYTES, MAX_REPORTS, MAX_SAVE_PROOF_JSON_BYTES, ViewServer,
+                                 MAX_CONNECTIONS, MAX_REPORT_STORE_BYTES, MAX_SAVE_PROOF_JSON_BYTES, ViewServer,
                                  is_loopback, whitelist)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -371,6 +372,30 @@ def test_the_listen_backlog_holds_a_burst_of_connections(srv):
         for s in socks:
             s.close()
         httpd.server_close()
+
+
+def test_connections_beyond_the_cap_get_a_503_at_once_and_serving_resumes(quick_deadline):
+    """MAX_CONNECTIONS idle connections hold every thread (each waits for its first byte); the next
+    one is answered 503 and closed, not queued behind them; once they go, requests are served."""
+    held = [socket.create_connection(("127.0.0.1", quick_deadline.port), timeout=60) for _ in range(MAX_CONNECTIONS)]
+    try:
+        with socket.create_connection(("127.0.0.1", quick_deadline.port), timeout=60) as extra:
+            answer = b""
+            while chunk := extra.recv(4096):
+                answer += chunk
+        assert answer.startswith(b"HTTP/1.1 503 ") and answer.endswith(b"too many connections: try again later\n")
+    finally:
+        for sock in held:
+            sock.close()
+    for _ in range(100):  # the held threads end as their peers close (no clock involved: retried)
+        try:
+            if request(quick_deadline, "GET", "/api/scene")[0] == 200:
+                break
+        except (ConnectionError, http.client.RemoteDisconnected):
+            pass
+        time.sleep(0.2)
+    else:
+        raise AssertionError("no request served after the held connections closed")
 
 
 def test_two_hundred_clients_at_once_each_get_an_answer(srv):

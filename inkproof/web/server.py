@@ -733,8 +733,9 @@ class _HTTPServer(ThreadingHTTPServer):
             traceback.print_exc(file=sys.stderr)
 
 
+_BUSY_TEXT = b"too many connections: try again later\n"
 _BUSY = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
-         b"Content-Length: 37\r\nConnection: close\r\n\r\ntoo many connections: try again later\n")
+         b"Content-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(_BUSY_TEXT), _BUSY_TEXT))
 
 
 class _DeadlineReader(io.RawIOBase):
