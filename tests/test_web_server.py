@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from inkproof import cli, render
+from inkproof.errors import InputError
 from inkproof.gloss import dfg, environment as envmod
 from inkproof.web.server import (CSP, MAX_BODY_BYTES, MAX_FRAME_BYTES, MAX_INKS_JSON_BYTES, MAX_REPORT_JSON_BYTES,
                                  MAX_CONNECTIONS, MAX_REPORT_STORE_BYTES, MAX_SAVE_PROOF_JSON_BYTES, ViewServer,
@@ -578,24 +579,27 @@ def test_an_uploaded_hdr_needs_no_temporary_file(srv, monkeypatch, tmp_path):
     np.testing.assert_allclose(f16(body, (6, face, face, 4))[..., :3], preset.levels[0], rtol=F16_RTOL, atol=F16_ATOL)
 
 
-@pytest.fixture(scope="module")
-def huge_exr(tmp_path_factory) -> Path:
-    """A 16384 × 8192 OpenEXR (134 Mpx: 0.8 GB as half floats, 1.6 GB as the float32 the reader
-    makes) that is ~4 MB on disk: one constant channel, RLE-compressed, written in bands."""
+def _constant_exr(path: Path, width: int, height: int, channels: int, band: int = 256) -> Path:
+    """A constant half-float OpenEXR, RLE-compressed (tiny on disk however large), written in bands."""
     import OpenImageIO as oiio
 
-    path = tmp_path_factory.mktemp("exr") / "huge.exr"
-    width, height, band = 16384, 8192, 256
-    spec = oiio.ImageSpec(width, height, 1, oiio.HALF)
+    spec = oiio.ImageSpec(width, height, channels, oiio.HALF)
     spec.attribute("compression", "rle")
     out = oiio.ImageOutput.create(str(path))
     assert out.open(str(path), spec), oiio.geterror()
-    rows = np.full((band, width, 1), 0.5, np.float16)
+    rows = np.full((band, width, channels), 0.5, np.float16)
     for y in range(0, height, band):
-        assert out.write_scanlines(y, y + band, 0, rows), out.geterror()
+        assert out.write_scanlines(y, min(y + band, height), 0, rows[:min(band, height - y)]), out.geterror()
     out.close()
     assert path.stat().st_size < 8 * 2 ** 20
     return path
+
+
+@pytest.fixture(scope="module")
+def huge_exr(tmp_path_factory) -> Path:
+    """A 16384 × 8192 OpenEXR (134 Mpx: 0.8 GB as half floats, 1.6 GB as the float32 the reader
+    makes) that is ~4 MB on disk."""
+    return _constant_exr(tmp_path_factory.mktemp("exr") / "huge.exr", 16384, 8192, 1)
 
 
 def test_an_oversized_exr_upload_is_refused_from_its_header(srv, huge_exr):
@@ -603,6 +607,16 @@ def test_an_oversized_exr_upload_is_refused_from_its_header(srv, huge_exr):
                               headers={"X-Filename": "huge.exr"})
     assert status == 400
     assert one_line(body).startswith("huge.exr: image is 16384×8192 px, larger than the 16777216 px limit")
+
+
+def test_an_exr_of_many_channels_is_refused_from_its_header(tmp_path):
+    """2048 × 1024 px is within the pixel cap, but 40 channels of it are 84 M samples (0.3 GB of float32)."""
+    from inkproof.io.images import read_image_float
+
+    path = _constant_exr(tmp_path / "layers.exr", 2048, 1024, 40)
+    with pytest.raises(InputError) as error:
+        read_image_float(path)
+    assert "40 channels of 2048×1024 px" in str(error.value) and str(path) in str(error.value)
 
 
 def test_an_oversized_env_file_is_a_one_line_exit_2_naming_it(huge_exr, tmp_path):

@@ -50,8 +50,9 @@ def read_image_float(path: str | Path, *, max_pixels: int = MAX_IMAGE_PIXELS) ->
     Reference: OpenImageIO ``ImageInput.read_image`` with ``format=FLOAT``.
 
     Raises :class:`~inkproof.errors.InputError` (one line, naming the file) when the file is
-    missing, is not a readable image, declares more than ``max_pixels`` pixels (read from its
-    header: nothing is decoded then), or its pixel data cannot be read.
+    missing, is not a readable image, declares more than ``max_pixels`` pixels or 4 ×
+    ``max_pixels`` samples (pixels × channels; read from its header: nothing is decoded then), or
+    its pixel data cannot be read.
     """
     path = Path(path)
     if not path.exists():
@@ -64,8 +65,12 @@ def read_image_float(path: str | Path, *, max_pixels: int = MAX_IMAGE_PIXELS) ->
         raise InputError(f"cannot open image: {_one_line(oiio.geterror())}", path)
     try:
         spec = image_input.spec()
-        if spec.width * spec.height * max(spec.depth, 1) > max_pixels:
+        pixels = spec.width * spec.height * max(spec.depth, 1)
+        if pixels > max_pixels:
             raise InputError(f"image is {spec.width}×{spec.height} px, larger than the {max_pixels} px limit", path)
+        if pixels * spec.nchannels > 4 * max_pixels:  # e.g. an EXR of many layers
+            raise InputError(f"image has {spec.nchannels} channels of {spec.width}×{spec.height} px, more than "
+                             f"{4 * max_pixels} samples in all", path)
         pixels = image_input.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
         if pixels is None:
             raise InputError(f"cannot read pixels: {_one_line(image_input.geterror())}", path)
