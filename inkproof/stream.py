@@ -311,7 +311,7 @@ def _read_header(path: Path, spot_names, spot_polarity):
     """``read_tiff``'s interpretation of the first page without its pixels (same rules, same order)."""
 
     notes: list[str] = []
-    with tiffio._open_tiff(path) as (tif, log):
+    with tiffio._open_tiff(path, max_pixels=tiffio.MAX_STREAM_PIXELS, what="to proof") as (tif, log):
         page = tiffio._first_page(tif, path, log)
         n_samples = tiffio.separated_samples(page, path)
         maxval = tiffio._sample_max(page, path)
@@ -334,8 +334,7 @@ def _read_header(path: Path, spot_names, spot_polarity):
         icc, icc_description = tiffio._icc(page, path, notes)
         resources_raw = tiffio._tag(page, tiffio._TAG_PHOTOSHOP)
         ink_names = tiffio._ink_names(page, n_samples)
-        if len(tif.pages) > 1:
-            notes.append(f"{len(tif.pages)} pages: only the first is read")
+        notes.extend(tiffio.page_count_notes(tif))
         notes.extend(tiffio._log_notes(log))
         extrasamples = page.extrasamples
 

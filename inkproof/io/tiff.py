@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Literal
 from urllib.parse import unquote
 
+import imagecodecs
 import numpy as np
 import tifffile
 
@@ -81,10 +82,30 @@ _PHOTOMETRIC_NAMES = {0: "grey (WhiteIsZero)", 1: "grey (BlackIsZero)", 2: "RGB"
                       9: "ICCLab", 10: "ITULab", 32844: "LogL", 32845: "LogLuv"}
 _MINISWHITE, _MINISBLACK, _SEPARATED = 0, 1, 5
 
-#: What tifffile and its codecs raise on a broken file. Caught at this boundary only, never
-#: silenced: each becomes an InputError naming the file.
-_TIFF_ERRORS = (tifffile.TiffFileError, ValueError, OSError, EOFError, struct.error, IndexError,
-                KeyError, RuntimeError, NotImplementedError)
+#: What tifffile and its codecs raise on bad data, and nothing else: tifffile's TiffFileError (a
+#: ValueError) and ValueError for invalid structures, OSError/EOFError/struct.error for reads past
+#: the end, NotImplementedError for features it does not decode, and each imagecodecs codec's own
+#: error (``ZlibError``, ``LzwError`` …, all RuntimeError subclasses; RuntimeError itself is not
+#: caught, nor TypeError, KeyError or IndexError: a bug stays a traceback, not a "damaged file").
+#: The header fields inkproof relies on are checked before tifffile sees the file
+#: (``check_tiff_header``), so a damaged field is named instead of crashing tifffile. Caught at
+#: this boundary only, never silenced: each becomes an InputError naming the file.
+_CODEC_ERRORS = tuple(e for e in (getattr(imagecodecs, n) for n in dir(imagecodecs) if n.endswith("Error"))
+                      if isinstance(e, type) and issubclass(e, RuntimeError))
+_TIFF_ERRORS = (tifffile.TiffFileError, ValueError, OSError, EOFError, struct.error, NotImplementedError,
+                *_CODEC_ERRORS)
+
+#: Largest side of an image, pixels: 2^20 px is 8.9 m at 3000 dpi (a B1 sheet at 2400 dpi is 94 488
+#: px). A damaged ImageWidth of 0xFFFFFFFF is refused here, before any reader sizes a buffer by it.
+MAX_SIDE = 2**20
+#: Most samples per pixel: Photoshop documents hold at most 56 channels, PDF DeviceN 32 colorants.
+MAX_SAMPLES = 64
+#: Largest image the whole-page readers decode (pixels per plane, as ``io.pdf.MAX_PIXELS``): 2^28
+#: px is A0 at 400 dpi; five float32 plates of it are 5 GiB. Larger CMYK TIFFs are proofed in bands.
+MAX_PIXELS = 2**28
+#: Largest image the band reader takes (pixels, as ``io.pdf.MAX_STREAM_PIXELS``): 2^31, a B1
+#: sheet at 1400 dpi; no plane is held whole, but a proof this size takes hours.
+MAX_STREAM_PIXELS = 2**31
 
 _PLATE_RE = re.compile(r"^(?P<base>.*)\((?P<ink>[^()]*)\)\.tiff?$", re.IGNORECASE)
 _TIFF_MAGIC = (b"II*\0", b"MM\0*", b"II+\0", b"MM\0+")
@@ -121,9 +142,207 @@ def check_tiff_file(path: Path) -> None:
         raise InputError(f"not a TIFF file ({kind})", path)
 
 
-@contextmanager
-def _open_tiff(path: Path) -> Iterator[tuple[tifffile.TiffFile, _TiffLog]]:
+# --------------------------------------------------------------------------------------------
+# The first image directory, checked before tifffile reads it
+
+#: Byte size of each TIFF field type (TIFF 6.0 §2 "IFD Entry"; 16–18 are BigTIFF's LONG8, SLONG8,
+#: IFD8).
+_TYPE_SIZES = {1: 1, 2: 1, 3: 2, 4: 4, 5: 8, 6: 1, 7: 1, 8: 2, 9: 4, 10: 8, 11: 4, 12: 8, 13: 4,
+               16: 8, 17: 8, 18: 8}
+_TYPE_NAMES = {1: "BYTE", 2: "ASCII", 3: "SHORT", 4: "LONG", 5: "RATIONAL", 6: "SBYTE", 7: "UNDEFINED",
+               8: "SSHORT", 9: "SLONG", 10: "SRATIONAL", 11: "FLOAT", 12: "DOUBLE", 13: "IFD",
+               16: "LONG8", 17: "SLONG8", 18: "IFD8"}
+#: The unsigned integer types TIFF 6.0 gives its integer fields (SHORT, LONG; BigTIFF adds LONG8).
+_UINT_CODES = {3: "H", 4: "I", 16: "Q"}
+#: Integer fields inkproof or tifffile turns into numbers, with their names: each must be stored as
+#: SHORT or LONG (another type — a BYTE string, a FLOAT — becomes a bytes or float value that
+#: tifffile cannot use as a count, its TypeError the issue #15 reproduction).
+_INT_FIELDS = {256: "ImageWidth", 257: "ImageLength", 258: "BitsPerSample", 259: "Compression",
+               262: "PhotometricInterpretation", 274: "Orientation", 277: "SamplesPerPixel",
+               278: "RowsPerStrip", 284: "PlanarConfiguration", 296: "ResolutionUnit", 317: "Predictor",
+               322: "TileWidth", 323: "TileLength", 332: "InkSet", 338: "ExtraSamples", 339: "SampleFormat"}
+_SINGLE = (256, 257, 259, 262, 274, 277, 278, 284, 296, 317, 322, 323, 332)
+_OFFSET_FIELDS = {273: "StripOffsets", 279: "StripByteCounts", 324: "TileOffsets", 325: "TileByteCounts"}
+#: Most entries in one IFD (a classic TIFF's count is 16 bits; real files list 10–40).
+_MAX_ENTRIES = 65535
+
+
+@dataclass(frozen=True)
+class TiffHeader:
+    """The fields of the first image directory (IFD 0) the readers rely on, each checked.
+
+    ``width``/``height`` in pixels (1 … ``MAX_SIDE``), ``samples`` per pixel (1 … ``MAX_SAMPLES``),
+    ``bits`` per sample (one per sample, 1 … 64), ``rows_per_strip`` (≥ 1; the height when absent),
+    ``tile`` (width, length) or None for a stripped image, ``planar`` (1 contiguous, 2 separate),
+    ``segments``: the number of strips or tiles, every one inside the file."""
+
+    width: int
+    height: int
+    samples: int
+    bits: tuple[int, ...]
+    rows_per_strip: int
+    tile: tuple[int, int] | None
+    planar: int
+    segments: int
+
+    @property
+    def pixels(self) -> int:
+        return self.width * self.height
+
+
+def parse_tiff_header(read, size: int, *, source: str | Path | None = None) -> TiffHeader:
+    """Check IFD 0 of a TIFF (classic or BigTIFF) and return its layout fields, reading only the
+    header, the directory and the values it points to.
+
+    ``read(offset, n)`` returns up to ``n`` bytes at ``offset`` of the file, ``size`` its length.
+    Domain: any bytes. Range: a ``TiffHeader``, or ``InputError`` (one line, naming ``source``) for
+    a header or directory that does not fit in the file, an integer field stored with a
+    non-integer type or count, a size outside 1 … ``MAX_SIDE``, samples per pixel outside
+    1 … ``MAX_SAMPLES``, RowsPerStrip 0, no strips or tiles, or strip/tile tables that are past
+    the end of the file or disagree in length. Reference: TIFF 6.0 §2 and §15, BigTIFF
+    (AWare Systems' specification: version 43, 8-byte offsets, 20-byte entries).
+
+    >>> import io, numpy as np
+    >>> buf = io.BytesIO(); tifffile.imwrite(buf, np.zeros((3, 5, 4), np.uint8), photometric="separated")
+    >>> data = buf.getvalue(); h = parse_tiff_header(lambda o, n: data[o:o + n], len(data))
+    >>> h.width, h.height, h.samples, h.bits
+    (5, 3, 4, (8, 8, 8, 8))
+    """
+    def bad(message: str) -> InputError:
+        return InputError(f"damaged TIFF header: {message}", source)
+
+    def at(offset: int, n: int) -> bytes:
+        if offset < 0 or offset + n > size:
+            raise InputError(f"truncated TIFF: {what} at byte {offset} runs past the end of the file "
+                             f"({size} bytes)", source)
+        data = read(offset, n)
+        if len(data) != n:
+            raise InputError(f"truncated TIFF: {what} at byte {offset} is cut short", source)
+        return data
+
+    what = "the header"
+    head = at(0, 8)
+    order = {b"II": "<", b"MM": ">"}.get(head[:2])
+    if order is None:
+        raise bad(f"byte order {head[:2]!r} is neither II nor MM")
+    (version,) = struct.unpack(order + "H", head[2:4])
+    if version == 42:
+        (ifd,) = struct.unpack(order + "I", head[4:8])
+        count_fmt, entry_fmt, inline, entry_size = "H", "HHI4s", 4, 12
+    elif version == 43:
+        rest = at(4, 12)
+        offset_size, zero, ifd = struct.unpack(order + "HHQ", rest)
+        if offset_size != 8 or zero != 0:
+            raise bad(f"BigTIFF offset size {offset_size} (must be 8)")
+        count_fmt, entry_fmt, inline, entry_size = "Q", "HHQ8s", 8, 20
+    else:
+        raise bad(f"version {version} (42 TIFF, 43 BigTIFF)")
+    if ifd < 8:
+        raise bad(f"the first image directory is at byte {ifd}, inside the header")
+    what = "the first image directory"
+    count_size = struct.calcsize(count_fmt)
+    (n_entries,) = struct.unpack(order + count_fmt, at(ifd, count_size))
+    if not 0 < n_entries <= _MAX_ENTRIES:
+        raise bad(f"the first image directory lists {n_entries} entries")
+    table = at(ifd + count_size, n_entries * entry_size)
+    entries: dict[int, tuple[int, int, bytes]] = {}
+    for i in range(n_entries):
+        code, ftype, count, value = struct.unpack_from(order + entry_fmt, table, i * entry_size)
+        entries.setdefault(code, (ftype, count, value))
+
+    def values(code: str | int, limit: int) -> tuple[int, ...]:
+        nonlocal what
+        name = _INT_FIELDS.get(code) or _OFFSET_FIELDS[code]
+        ftype, count, raw = entries[code]
+        if ftype not in _UINT_CODES:
+            raise bad(f"{name} ({code}) is stored as {_TYPE_NAMES.get(ftype, f'type {ftype}')}, "
+                      "not an unsigned integer (SHORT or LONG)")
+        if count == 0 or (code in _SINGLE and count != 1):
+            raise bad(f"{name} ({code}) has {count} values, expected 1" if code in _SINGLE
+                      else f"{name} ({code}) has no values")
+        if count > limit:
+            raise bad(f"{name} ({code}) has {count} values, more than {limit}")
+        nbytes = count * _TYPE_SIZES[ftype]
+        if nbytes <= inline:
+            data = raw[:nbytes]
+        else:
+            (offset,) = struct.unpack(order + ("I" if inline == 4 else "Q"), raw)
+            what = f"{name} ({code})"
+            data = at(offset, nbytes)
+        return struct.unpack(f"{order}{count}{_UINT_CODES[ftype]}", data)
+
+    def one(code: int, default: int | None) -> int | None:
+        return values(code, 1)[0] if code in entries else default
+
+    for code in _INT_FIELDS:  # every integer field is an integer, whether or not it is used below
+        if code in entries:
+            values(code, MAX_SAMPLES)
+    width, height = one(256, None), one(257, None)
+    for name, v in (("ImageWidth (256)", width), ("ImageLength (257)", height)):
+        if v is None:
+            raise bad(f"no {name}")
+        if v == 0:
+            raise InputError(f"zero-size image ({name} is 0)", source)
+        if v > MAX_SIDE:
+            raise bad(f"{name} is {v} px (at most {MAX_SIDE} px)")
+    samples = one(277, 1)
+    if not 1 <= samples <= MAX_SAMPLES:
+        raise bad(f"SamplesPerPixel (277) is {samples} (1 … {MAX_SAMPLES})")
+    bits = values(258, MAX_SAMPLES) if 258 in entries else (1,)
+    bits = (bits * samples)[:samples] if len(bits) == 1 else bits[:samples]
+    if len(bits) < samples or not all(1 <= b <= 64 for b in bits):
+        raise bad(f"BitsPerSample (258) {list(bits)} for {samples} samples (1 … 64 bits each)")
+    rows = one(278, height)
+    if rows == 0:
+        raise bad("RowsPerStrip (278) is 0")
+    planar = one(284, 1)
+    if planar not in (1, 2):
+        raise bad(f"PlanarConfiguration (284) is {planar} (1 or 2)")
+    tile = None
+    offsets_code, counts_code = 273, 279
+    if 322 in entries or 323 in entries:
+        tw, tl = one(322, 0), one(323, 0)
+        if not (1 <= tw <= MAX_SIDE and 1 <= tl <= MAX_SIDE):
+            raise bad(f"tile size {tw} × {tl} px")
+        tile, offsets_code, counts_code = (tw, tl), 324, 325
+    for code in (offsets_code, counts_code):
+        if code not in entries:
+            raise bad(f"no {_OFFSET_FIELDS[code]} ({code}): the image has no data")
+    limit = max(1, size // 2)  # each strip or tile takes at least an offset in the file
+    offsets = values(offsets_code, limit)
+    counts = values(counts_code, limit)
+    if len(offsets) != len(counts):
+        raise bad(f"{len(offsets)} {_OFFSET_FIELDS[offsets_code]} but {len(counts)} "
+                  f"{_OFFSET_FIELDS[counts_code]}")
+    return TiffHeader(width, height, samples, tuple(bits), min(rows, height), tile, planar, len(offsets))
+
+
+def check_tiff_header(path: Path, *, max_pixels: int | None = MAX_PIXELS, what: str = "to read whole"
+                      ) -> TiffHeader:
+    """``parse_tiff_header`` on a file (after ``check_tiff_file``), then the size cap: an image of more
+    than ``max_pixels`` pixels is an ``InputError`` ("image too large") before anything is decoded."""
     check_tiff_file(path)
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            def read(offset: int, n: int) -> bytes:
+                f.seek(offset)
+                return f.read(n)
+            header = parse_tiff_header(read, size, source=path)
+    except OSError as e:
+        raise InputError(f"cannot read ({e.strerror or type(e).__name__})", path) from None
+    if max_pixels is not None and header.pixels > max_pixels:
+        raise InputError(f"image too large {what}: {header.width} × {header.height} px "
+                         f"({header.pixels / 1e6:.0f} Mpx, the limit is {max_pixels / 1e6:.0f} Mpx)", path)
+    return header
+
+
+@contextmanager
+def _open_tiff(path: Path, *, max_pixels: int | None = MAX_PIXELS,
+               what: str = "to read whole") -> Iterator[tuple[tifffile.TiffFile, _TiffLog]]:
+    """tifffile's view of ``path`` after ``check_tiff_header`` (``max_pixels``: its size cap, None:
+    none), with what tifffile logs collected instead of printed."""
+    check_tiff_header(path, max_pixels=max_pixels, what=what)
     logger = logging.getLogger("tifffile")
     handler = _TiffLog()
     propagate = logger.propagate
@@ -147,8 +366,6 @@ _TAG_PAST_END = re.compile(r"TiffTag (\d+) @\d+> invalid value offset")
 def _describe(e: BaseException) -> str:
     """tifffile's message, made readable: which tag or structure is missing."""
     text = " ".join(str(e).split()) or type(e).__name__
-    if isinstance(e, IndexError):
-        return "no image directory"
     m = _TAG_PAST_END.search(text)
     if m:
         code = int(m[1])
@@ -160,6 +377,8 @@ def _describe(e: BaseException) -> str:
 def _first_page(tif: tifffile.TiffFile, path: Path, log: _TiffLog) -> tifffile.TiffPage:
     try:
         page = tif.pages.first
+    except IndexError:  # tifffile's "no first page"
+        raise InputError("truncated or damaged TIFF (no image directory)", path) from None
     except _TIFF_ERRORS as e:
         raise InputError(f"truncated or damaged TIFF ({_describe(e)})", path) from None
     errors = [r for r in log.records if r.levelno >= logging.ERROR]
@@ -252,6 +471,16 @@ def _icc(page: tifffile.TiffPage, path: Path, notes: list[str]) -> tuple[bytes |
         notes.append(f"embedded ICC profile {description!r} is for {data[16:20].decode('latin-1').strip()}, "
                      "not CMYK")
     return data, description
+
+
+def page_count_notes(tif: tifffile.TiffFile) -> list[str]:
+    """A note when the file has more pages than the first (which is all that is read); the later
+    directories are walked only to count them, so damage there is a note, not an error."""
+    try:
+        n = len(tif.pages)
+    except _TIFF_ERRORS as e:
+        return [f"the directories after the first are damaged ({_describe(e)}); only the first page is read"]
+    return [f"{n} pages: only the first is read"] if n > 1 else []
 
 
 def _log_notes(log: _TiffLog) -> list[str]:
@@ -354,8 +583,7 @@ def read_tiff(path: str | Path, *, spot_names: Sequence[str] | None = None,
         icc, icc_description = _icc(page, path, notes)
         resources_raw = _tag(page, _TAG_PHOTOSHOP)
         ink_names = _ink_names(page, n_samples)
-        if len(tif.pages) > 1:
-            notes.append(f"{len(tif.pages)} pages: only the first is read")
+        notes.extend(page_count_notes(tif))
         notes.extend(_log_notes(log))
 
     extras = extra_channels(n_samples, page.extrasamples, resources_raw, ink_names, notes, path)
@@ -593,6 +821,6 @@ def looks_like_tiff(path: Path) -> bool:
 
 def tiff_layout(path: Path) -> tuple[int, int]:
     """(PhotometricInterpretation, SamplesPerPixel) of the first page, for dispatching."""
-    with _open_tiff(path) as (tif, log):
+    with _open_tiff(path, max_pixels=None) as (tif, log):
         page = _first_page(tif, path, log)
         return int(page.photometric), int(page.samplesperpixel)
