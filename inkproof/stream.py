@@ -332,7 +332,7 @@ def _read_header(path: Path, spot_names, spot_polarity):
             raise InputError(f"{len(page.dataoffsets)} strips, expected {per_plane * layout['planes']}", path)
         dpi = tiffio._dpi(page, notes)
         icc, icc_description = tiffio._icc(page, path, notes)
-        resources_raw = tiffio._tag(page, tiffio._TAG_PHOTOSHOP)
+        resources_raw = tiffio.bytes_tag(page, tiffio._TAG_PHOTOSHOP, "Photoshop image resources", notes)
         ink_names = tiffio._ink_names(page, n_samples)
         notes.extend(tiffio.page_count_notes(tif))
         notes.extend(tiffio._log_notes(log))

@@ -29,7 +29,6 @@ naming, the ink inside the last parentheses, ``%XX`` decoded) or a folder of pla
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +37,7 @@ import numpy as np
 import tifffile
 
 from inkproof.errors import InputError
-from inkproof.io.tiff import _TIFF_MAGIC, check_page_data, check_tiff_file
+from inkproof.io.tiff import _TIFF_ERRORS, _TIFF_MAGIC, check_page_data, check_tiff_header
 from inkproof.job import PROCESS_INKS, Job, Separation
 
 __all__ = ["DEFAULT_PROOF_DPI", "descreen_plate", "find_screened_plates", "is_screened_plate",
@@ -50,8 +49,9 @@ DEFAULT_PROOF_DPI = 300.0
 #: its running sums (4 bytes per pixel) on the non-integer path — about 20 MB at most.
 _BAND_BYTES = 4 * 2**20
 _MINISWHITE, _MINISBLACK = 0, 1
-_TIFF_ERRORS = (tifffile.TiffFileError, ValueError, OSError, EOFError, struct.error, IndexError,
-                KeyError, RuntimeError, NotImplementedError)
+#: Largest screened plate (pixels): 2^36 is a B0 sheet at 5080 dpi. The plate is streamed, so this
+#: bounds the time a damaged (or hostile) size can take, not the memory.
+MAX_SCREENED_PIXELS = 2**36
 #: Bits set in each byte value.
 _POPCOUNT = np.unpackbits(np.arange(256, dtype=np.uint8)[:, None], axis=1).sum(axis=1).astype(np.uint8)
 #: Each byte with its bit order reversed (FillOrder = 2, TIFF 6.0 p. 32).
@@ -280,7 +280,7 @@ def descreen_plate(path: str | Path, *, dpi_out: float = DEFAULT_PROOF_DPI,
 def _descreen(path: Path, dpi_out: float, dpi_in: float | None) -> tuple[np.ndarray, tuple[float, float]]:
     if not (isinstance(dpi_out, (int, float)) and math.isfinite(dpi_out) and dpi_out > 0):
         raise InputError(f"proof resolution must be a positive number of dpi, not {dpi_out!r}", path)
-    check_tiff_file(path)
+    check_tiff_header(path, max_pixels=MAX_SCREENED_PIXELS, what="to descreen")
     try:
         with tifffile.TiffFile(path) as tif:
             page = tif.pages.first
@@ -324,10 +324,11 @@ def is_screened_plate(path: str | Path) -> bool:
         with path.open("rb") as f:
             if f.read(4) not in _TIFF_MAGIC:
                 return False
+        check_tiff_header(path, max_pixels=None)
         with tifffile.TiffFile(path) as tif:
             page = tif.pages.first
             return int(page.bitspersample) == 1 and int(page.samplesperpixel) == 1
-    except _TIFF_ERRORS:
+    except (InputError, IndexError, *_TIFF_ERRORS):  # IndexError: tifffile's "no first page"
         return False
 
 

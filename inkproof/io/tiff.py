@@ -65,6 +65,9 @@ SpotPolarity = Literal["photoshop", "process"]
 
 #: Resolution assumed when a file has none: the usual offset-print image resolution.
 DEFAULT_DPI = 300.0
+#: Highest resolution taken from a file (dots per unit); above it (or 0, NaN, inf) the tag is damaged
+#: and DEFAULT_DPI is assumed with a note. Imagesetters expose at 2400–5080 dpi.
+MAX_DPI = 100_000.0
 _CM_PER_INCH = 2.54
 
 _TAG_INK_NAMES = 333
@@ -447,21 +450,33 @@ def _dpi(page: tifffile.TiffPage, notes: list[str]) -> tuple[float, float]:
             res.append(float(value))
         else:
             res.append(None)
-    if unit == 1 or res[0] is None or not res[0] > 0:
-        why = "no absolute resolution unit" if unit == 1 else "no resolution tags"
+    res = [v if v is not None and 0 < v <= MAX_DPI else None for v in res]  # NaN, inf and 0 too
+    if unit == 1 or res[0] is None:
+        why = "no absolute resolution unit" if unit == 1 else "no usable resolution tags"
         notes.append(f"{why}: assumed {DEFAULT_DPI:g} dpi")
         return (DEFAULT_DPI, DEFAULT_DPI)
-    if res[1] is None or not res[1] > 0:
+    if res[1] is None:
         res[1] = res[0]
     scale = _CM_PER_INCH if unit == 3 else 1.0
     return (float(res[0] * scale), float(res[1] * scale))
 
 
+def bytes_tag(page: tifffile.TiffPage, code: int, what: str, notes: list[str]) -> bytes | None:
+    """The raw bytes of an UNDEFINED/BYTE tag (the embedded ICC profile, Photoshop's resources), or
+    None — with a note when the file stores it as another type (numbers or text are not the block)."""
+    value = _tag(page, code)
+    if value is None or isinstance(value, bytes):
+        return value
+    tag = page.tags.get(code)
+    notes.append(f"{what} (tag {code}) is stored as {_TYPE_NAMES.get(int(tag.dtype), tag.dtype)}, "
+                 "not bytes: ignored")
+    return None
+
+
 def _icc(page: tifffile.TiffPage, path: Path, notes: list[str]) -> tuple[bytes | None, str | None]:
-    data = _tag(page, _TAG_ICC)
+    data = bytes_tag(page, _TAG_ICC, "embedded ICC profile", notes)
     if data is None:
         return None, None
-    data = bytes(data)
     from inkproof.color.icc import profile_description  # LittleCMS lives in inkproof.color.icc
 
     description = profile_description(data)
@@ -581,7 +596,7 @@ def read_tiff(path: str | Path, *, spot_names: Sequence[str] | None = None,
         if orientation in (5, 6, 7, 8):
             dpi = (dpi[1], dpi[0])
         icc, icc_description = _icc(page, path, notes)
-        resources_raw = _tag(page, _TAG_PHOTOSHOP)
+        resources_raw = bytes_tag(page, _TAG_PHOTOSHOP, "Photoshop image resources", notes)
         ink_names = _ink_names(page, n_samples)
         notes.extend(page_count_notes(tif))
         notes.extend(_log_notes(log))
@@ -632,7 +647,7 @@ def extra_channels(n_samples: int, extrasamples, resources_raw, ink_names, notes
     displays: list = []
     if resources_raw is not None:
         try:
-            resources = photoshop.parse_image_resources(bytes(resources_raw), source=path)
+            resources = photoshop.parse_image_resources(resources_raw, source=path)
             names = photoshop.channel_names(resources, source=path)
             displays = photoshop.display_info(resources, source=path)
         except InputError as e:
