@@ -592,21 +592,26 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     metal = [0]
 
     def write(tmp):
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
-            raise OutputError(f"cannot write image ({oiio.geterror() or 'no writer'})", path)
+        out = None
         try:
             for b, (r0, raw) in enumerate(source.bands(rows)):
                 codes, _ = proof_band(source, r0, raw, ctx, fused=fused)
                 metal[0] += _metal_count(source, raw, library)
+                if out is None:  # opened once the first band is proofed: a job that fails in its
+                    # first band (a damaged strip) never starts a PNG, so libpng has no empty file
+                    # to complain about on stderr ("No IDATs written into file", issue #15 R7)
+                    out = oiio.ImageOutput.create(tmp)
+                    if out is None or not out.open(tmp, spec):
+                        out = None
+                        raise OutputError(f"cannot write image ({oiio.geterror() or 'no writer'})", path)
                 if not out.write_scanlines(r0, r0 + raw.shape[0], 0, np.ascontiguousarray(codes)):
                     raise OutputError(f"cannot write rows {r0}–{r0 + raw.shape[0]} ({oiio.geterror()})", path)
                 if progress is not None:
                     progress(b + 1, n_bands)
         finally:
-            ok = out.close()
+            ok = out.close() if out is not None else False
         if not ok:
-            raise OutputError(f"cannot write image ({oiio.geterror()})", path)
+            raise OutputError(f"cannot write image ({oiio.geterror() or 'no rows'})", path)
 
     atomic_write(path, write)
     return StreamResult(path, (h, w), source.names, recorded, metal[0] / float(max(h * w, 1)), n_bands)
