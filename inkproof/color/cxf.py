@@ -421,6 +421,8 @@ def read_cxf(path: str | Path) -> list[CxfColor]:
         root = ET.fromstring(data)
     except ET.ParseError as e:
         raise InputError(f"not XML ({e})", path) from None
+    except LookupError as e:  # an XML declaration naming an encoding Python does not know
+        raise InputError(f"not readable XML ({e})", path) from None
     if root.tag != f"{{{CXF3_NS}}}CxF":
         raise InputError(f"not a CxF3 file: the root element is {root.tag!r}, expected CxF in namespace "
                          f"{CXF3_NS}", path)

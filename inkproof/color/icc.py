@@ -73,8 +73,16 @@ def _open(path: Path, name: str, role: str) -> Profile:
     except (OSError, ImageCms.PyCMSError, ValueError) as e:
         raise ProfileError(f"not a readable ICC profile ({e})", path) from None
     p = cms.profile
-    return Profile(name, path, data, (p.profile_description or name).strip(),
-                   p.xcolor_space.strip(), cms)
+    return Profile(name, path, data, _description(p, name), p.xcolor_space.strip(), cms)
+
+
+def _description(p, default: str) -> str:
+    """The profile's description tag, or ``default`` when it has none or LittleCMS cannot decode it
+    (Pillow raises ValueError for a damaged 'desc' string: a damaged label, not a damaged profile)."""
+    try:
+        return (p.profile_description or default).strip()
+    except (ValueError, UnicodeDecodeError):
+        return default
 
 
 @lru_cache(maxsize=16)
@@ -105,7 +113,7 @@ def press_profile_from_bytes(data: bytes, name: str, source: Path) -> Profile:
     p = cms.profile
     if p.xcolor_space.strip() != "CMYK":
         raise ProfileError(f"embedded profile is {p.xcolor_space.strip()}, not CMYK", source)
-    return Profile(name, source, data, (p.profile_description or name).strip(), "CMYK", cms)
+    return Profile(name, source, data, _description(p, name), "CMYK", cms)
 
 
 @lru_cache(maxsize=8)
