@@ -68,12 +68,20 @@ def mutated(draw, source: bytes, hot: int):
     return bytes(data)
 
 
-def written(data: bytes, suffix: str) -> Path:
-    """``data`` in a new temporary file (hypothesis runs many examples per test: no tmp_path)."""
+def read_or_error(reader, data: bytes, suffix: str):
+    """``reader(path)`` on ``data`` written to a temporary file (hypothesis runs many examples per
+    test: no tmp_path): its result, or None after an ``InkproofError`` naming the file."""
     f = tempfile.NamedTemporaryFile(suffix=suffix, delete=False)
     with f:
         f.write(data)
-    return Path(f.name)
+    path = Path(f.name)
+    try:
+        return reader(path)
+    except InkproofError as e:
+        assert path.name in str(e)
+        return None
+    finally:
+        path.unlink()
 
 
 # --------------------------------------------------------------------------------------------
@@ -149,14 +157,9 @@ def test_photoshop_resources_on_random_bytes(data):
 @FUZZ
 @given(mutated(TI3, hot=len(TI3)))
 def test_cgats_reader_gives_columns_or_an_input_error(data):
-    path = written(data, ".ti3")
-    try:
-        table = read_cgats(path)
-    except InkproofError as e:
-        assert path.name in str(e)
+    table = read_or_error(read_cgats, data, ".ti3")
+    if table is None:
         return
-    finally:
-        path.unlink()
     lengths = {len(col) for col in table.values()}
     assert len(lengths) == 1 and lengths.pop() > 0
 
@@ -164,14 +167,9 @@ def test_cgats_reader_gives_columns_or_an_input_error(data):
 @FUZZ
 @given(mutated(CXF, hot=len(CXF)))
 def test_cxf_reader_gives_colours_or_an_input_error(data):
-    path = written(data, ".cxf")
-    try:
-        colors = read_cxf(path)
-    except InkproofError as e:
-        assert path.name in str(e)
+    colors = read_or_error(read_cxf, data, ".cxf")
+    if colors is None:
         return
-    finally:
-        path.unlink()
     assert colors and any(c.spectra for c in colors)
 
 
@@ -209,14 +207,9 @@ def test_tiff_header_reader_on_random_bytes(data):
 def test_tiff_reader_gives_a_job_or_an_input_error(data):
     """``read_tiff`` (the tag reader, Photoshop resources, the embedded profile, the strips) on a
     damaged card."""
-    path = written(data, ".tif")
-    try:
-        job = read_tiff(path)
-    except InkproofError as e:
-        assert path.name in str(e)
+    job = read_or_error(read_tiff, data, ".tif")
+    if job is None:
         return
-    finally:
-        path.unlink()
     assert isinstance(job, Job)
     assert all(s.coverage.dtype == np.float32 and s.coverage.shape == job.shape for s in job.separations)
     assert all(0.0 <= float(s.coverage.min()) and float(s.coverage.max()) <= 1.0 for s in job.separations)
