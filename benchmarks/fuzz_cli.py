@@ -7,7 +7,7 @@ field edits; every run in-process through ``inkproof.cli.main``, a sample again 
 process (``--subprocess``). What counts as clean is in ``tests/fuzz_helpers.py``. A finding is
 reproduced by its seed and index: ``fuzz_helpers.mutant(seed, index)``.
 
-    .venv/bin/python benchmarks/fuzz_cli.py [--count N] [--seed S] [--subprocess K] [--quick]
+    .venv/bin/python benchmarks/fuzz_cli.py [--count N] [--seed S] [--subprocess K] [--targets pdf,icc] [--quick]
 
 Prints one line per 'other' run as it happens, the counts line, and as its last line one JSON
 object (``tried``, ``clean_error``, ``valid_proof``, ``other``, ``others``, peak RSS, seconds).
@@ -34,6 +34,8 @@ def main(argv=None) -> int:
     ap.add_argument("--count", type=int, default=300, help="mutants to run (default 300)")
     ap.add_argument("--seed", type=int, default=15, help="seed of the mutants (default 15)")
     ap.add_argument("--subprocess", type=int, default=5, help="runs repeated as separate processes")
+    ap.add_argument("--targets", default=",".join(fuzz_helpers.TARGETS),
+                    help=f"comma-separated subset of {','.join(fuzz_helpers.TARGETS)} (default: all)")
     ap.add_argument("--quick", action="store_true", help=f"{QUICK_COUNT} mutants, {QUICK_SUBPROCESS} processes")
     args = ap.parse_args(argv)
     count, samples = (QUICK_COUNT, QUICK_SUBPROCESS) if args.quick else (args.count, args.subprocess)
@@ -46,7 +48,12 @@ def main(argv=None) -> int:
             bar = "#" * (30 * done // total)
             print(f"\r[{bar:<30}] {done}/{total}", end="", flush=True)
 
-    result = fuzz_helpers.campaign(args.seed, count, subprocess_samples=samples, progress=progress)
+    targets = tuple(t for t in args.targets.split(",") if t)
+    unknown = set(targets) - set(fuzz_helpers.TARGETS)
+    if unknown or not targets:
+        ap.error(f"unknown targets {sorted(unknown)} (choose from {', '.join(fuzz_helpers.TARGETS)})")
+    result = fuzz_helpers.campaign(args.seed, count, subprocess_samples=samples, targets=targets,
+                                   progress=progress)
     if tty:
         print()
     print(result.pop("line"))

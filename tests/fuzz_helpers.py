@@ -92,10 +92,12 @@ class Mutant:
     mutated: str  # the damaged file: a clean error must name it
     argv: tuple[str, ...]  # "{sandbox}" stands for the sandbox folder
     output: str  # the requested output, sandbox-relative
+    targets: tuple[str, ...] = TARGETS  # the cycle ``index`` was taken from
 
     @property
     def label(self) -> str:
-        return f"seed {self.seed} #{self.index} {self.target}: {self.mutation}"
+        cycle = "" if self.targets == TARGETS else f" (targets {','.join(self.targets)})"
+        return f"seed {self.seed} #{self.index}{cycle} {self.target}: {self.mutation}"
 
 
 @dataclass
@@ -232,10 +234,10 @@ def _mutate(target: str, data: bytes, rng: random.Random) -> tuple[bytes, str]:
     return tiff_field(data, rng)
 
 
-def mutant(seed: int, index: int) -> Mutant:
-    """Mutant ``index`` of the run seeded ``seed`` (targets cycle through ``TARGETS``)."""
+def mutant(seed: int, index: int, targets: tuple[str, ...] = TARGETS) -> Mutant:
+    """Mutant ``index`` of the run seeded ``seed`` (``targets`` cycle, by default all of ``TARGETS``)."""
     rng = random.Random(seed * 1_000_003 + index)
-    target = TARGETS[index % len(TARGETS)]
+    target = targets[index % len(targets)]
     out = "out/proof.png"
     if target in ("card", "card-preflight"):
         data, what = _mutate(target, CARD.read_bytes(), rng)
@@ -265,7 +267,7 @@ def mutant(seed: int, index: int) -> Mutant:
         files = {"in/card.tif": CARD.read_bytes(), "in/press.icc": data}
         mutated = "in/press.icc"
         argv = ("proof", "{sandbox}/in/card.tif", "--press", "{sandbox}/in/press.icc", "-o", "{sandbox}/" + out)
-    return Mutant(seed, index, target, what, files, mutated, argv, out)
+    return Mutant(seed, index, target, what, files, mutated, argv, out, targets)
 
 
 # --------------------------------------------------------------------------------------------
@@ -436,7 +438,8 @@ def run_subprocess(mutant: Mutant, sandbox: Path) -> Outcome:
     return outcome
 
 
-def campaign(seed: int, count: int, *, subprocess_samples: int = 0, progress=None) -> dict:
+def campaign(seed: int, count: int, *, subprocess_samples: int = 0, targets: tuple[str, ...] = TARGETS,
+             progress=None) -> dict:
     """Run mutants 0 … count−1 of ``seed`` in this process, then ``subprocess_samples`` of them again
     as separate processes (the first clean errors and the first valid proof, so the real stderr and
     exit path of each kind are seen). Returns the counts, the 'other' runs and the peak RSS.
@@ -454,7 +457,7 @@ def campaign(seed: int, count: int, *, subprocess_samples: int = 0, progress=Non
         os.environ["TMPDIR"] = tempfile.tempdir
         try:
             for i in range(count):
-                m = mutant(seed, i)
+                m = mutant(seed, i, targets)
                 outcome = run_in_process(m, sandbox, scratch)
                 tally.add(m, outcome)
                 kinds[i] = outcome.kind
@@ -467,7 +470,7 @@ def campaign(seed: int, count: int, *, subprocess_samples: int = 0, progress=Non
         sample = (proofs[:1] + errors)[:subprocess_samples]
         sub_rss = 0
         for i in sample:
-            m = mutant(seed, i)
+            m = mutant(seed, i, targets)
             outcome = run_subprocess(m, sandbox)
             sub_rss = max(sub_rss, outcome.max_rss)
             tally.add(m, outcome, how="subprocess")

@@ -97,6 +97,22 @@ def test_issue15_r3_damaged_card_in_a_batch_is_an_error_row_and_the_rest_is_proo
     assert "Traceback" not in err
 
 
+def test_damaged_first_strip_is_one_line_on_stderr_with_nothing_from_libpng(tmp_path):
+    """The band writer used to open its PNG before the first band was decoded; the decode error then
+    closed an empty PNG and libpng printed "No IDATs written into file" to file descriptor 2 before
+    inkproof's own line (found by the seeded run). Judged as the fuzz run judges: fd 2 captured."""
+    data = bytearray(fuzz_helpers.CARD.read_bytes())
+    start = card_tag(273).value[0]
+    data[start + 2:start + 40] = bytes(range(38))  # past the zlib header: a bad deflate stream
+    m = fuzz_helpers.Mutant(0, 0, "card", "strip 0 garbled", {"in/card.tif": bytes(data)}, "in/card.tif",
+                            ("proof", "{sandbox}/in/card.tif", "-o", "{sandbox}/out/proof.png"), "out/proof.png")
+    (tmp_path / "sandbox").mkdir()
+    outcome = fuzz_helpers.run_in_process(m, tmp_path / "sandbox", tmp_path)
+    assert outcome.kind == "error", outcome.reason
+    assert outcome.stderr.count("\n") == 1 and "cannot decode strip 0" in outcome.stderr
+    assert "libpng" not in outcome.stderr
+
+
 def test_image_over_the_whole_page_pixel_cap_is_image_too_large(tmp_path):
     """A tiled card (not bandable) claiming 2^15 × 2^14 px: refused before any decode."""
     path = tmp_path / "big.tif"
