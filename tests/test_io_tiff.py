@@ -9,6 +9,7 @@ import tifffile
 from inkproof.errors import InputError
 from inkproof.io import read_job, read_plates, read_tiff
 from inkproof.io.photoshop import ChannelDisplay, ChannelKind, build_image_resources
+from inkproof.io.tiff import check_tiff_header
 from inkproof.job import PROCESS_INKS, SpotHint
 
 # float32 coverage of an integer sample is exact to within float32 rounding of v / (2^bits − 1)
@@ -218,6 +219,33 @@ class TestReadTiffErrors:
         data[value_at:value_at + 2] = b"\0\0"
         path.write_bytes(bytes(data))
         with pytest.raises(InputError, match=r"job\.tif: .*(zero-size|truncated or damaged)"):
+            read_tiff(path)
+
+    @pytest.mark.parametrize("bigtiff", [False, True])
+    @pytest.mark.parametrize("layout", [{}, {"tile": (16, 16)}, {"planar": True, "rowsperstrip": 3}])
+    def test_header_check_reads_the_layout_tifffile_writes(self, tmp_path, rng, bigtiff, layout):
+        """The IFD 0 check (run before tifffile) agrees with tifffile on classic and BigTIFF files,
+        stripped, tiled and planar, and the file still reads."""
+        planes = ramp(16, 5, rng)
+        path = write_cmyk(tmp_path / "job.tif", planes, names=["Gold"], bigtiff=bigtiff, **layout)
+        header = check_tiff_header(path)
+        with tifffile.TiffFile(path) as tif:
+            page = tif.pages.first
+            assert (header.width, header.height, header.samples) == (page.imagewidth, page.imagelength, 5)
+            assert header.bits == (16,) * 5 and header.planar == (2 if layout.get("planar") else 1)
+            assert header.segments == len(page.dataoffsets)
+            assert header.tile == ((16, 16) if "tile" in layout else None)
+        assert read_tiff(path).names == ("Cyan", "Magenta", "Yellow", "Black", "Gold")
+
+    def test_integer_field_stored_as_text_is_named(self, tmp_path, rng):
+        path = write_cmyk(tmp_path / "job.tif", ramp(8, 4, rng))
+        with tifffile.TiffFile(path) as tif:
+            at = tif.pages.first.tags[262].offset  # PhotometricInterpretation's entry
+        data = bytearray(path.read_bytes())
+        data[at + 2:at + 4] = (2).to_bytes(2, "little")  # type ASCII
+        path.write_bytes(bytes(data))
+        with pytest.raises(InputError, match=r"job\.tif: damaged TIFF header: PhotometricInterpretation "
+                                             r"\(262\) is stored as ASCII"):
             read_tiff(path)
 
     def test_grey_tiff_is_not_a_print_job(self, tmp_path):

@@ -201,8 +201,8 @@ def parse_tiff_header(read, size: int, *, source: str | Path | None = None) -> T
     Domain: any bytes. Range: a ``TiffHeader``, or ``InputError`` (one line, naming ``source``) for
     a header or directory that does not fit in the file, an integer field stored with a
     non-integer type or count, a size outside 1 … ``MAX_SIDE``, samples per pixel outside
-    1 … ``MAX_SAMPLES``, RowsPerStrip 0, no strips or tiles, or strip/tile tables that are past
-    the end of the file or disagree in length. Reference: TIFF 6.0 §2 and §15, BigTIFF
+    1 … ``MAX_SAMPLES``, RowsPerStrip 0, no strips or tiles, strip/tile tables that disagree in
+    length, or tables or image data past the end of the file. Reference: TIFF 6.0 §2 and §15, BigTIFF
     (AWare Systems' specification: version 43, 8-byte offsets, 20-byte entries).
 
     >>> import io, numpy as np
@@ -317,6 +317,9 @@ def parse_tiff_header(read, size: int, *, source: str | Path | None = None) -> T
     if len(offsets) != len(counts):
         raise bad(f"{len(offsets)} {_OFFSET_FIELDS[offsets_code]} but {len(counts)} "
                   f"{_OFFSET_FIELDS[counts_code]}")
+    end = max((o + n for o, n in zip(offsets, counts) if n), default=0)
+    if end > size:  # a cut-short download: the strips or tiles point past the end
+        raise InputError(f"truncated TIFF: image data runs to byte {end}, the file has {size}", source)
     return TiffHeader(width, height, samples, tuple(bits), min(rows, height), tile, planar, len(offsets))
 
 
