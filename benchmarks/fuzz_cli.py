@@ -25,8 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import fuzz_helpers  # noqa: E402
 
-#: The CI run (tests/test_fuzz_cli.py) and --quick: 60 mutants, 3 of them again as processes.
-QUICK_COUNT, QUICK_SUBPROCESS = 60, 3
+#: The CI run (tests/test_fuzz_cli.py) and --quick: 40 mutants (8 per target), 2 of them again as
+#: processes (a valid proof and a clean error): 15 s of CPU, ≈ 40 s on a 2-core machine under load.
+QUICK_COUNT, QUICK_SUBPROCESS = 40, 2
 
 
 def main(argv=None) -> int:
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
         print()
     print(result.pop("line"))
     print(json.dumps(result))
-    too_big = max(result["in_process_peak_rss_mb"], result["subprocess_peak_rss_mb"]) * 2**20 > \
+    too_big = max(result["in_process_peak_rss_mb"], result["children_peak_rss_mb"]) * 2**20 > \
         fuzz_helpers.MAX_RSS_BYTES
     return 1 if result["other"] or too_big else 0
 

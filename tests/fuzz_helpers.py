@@ -475,9 +475,12 @@ def campaign(seed: int, count: int, *, subprocess_samples: int = 0, targets: tup
             sub_rss = max(sub_rss, outcome.max_rss)
             tally.add(m, outcome, how="subprocess")
     import resource
-    return {"seed": seed, "count": count, "tried": tally.tried, "clean_error": tally.clean_error,
-            "valid_proof": tally.valid_proof, "other": tally.other, "others": tally.others,
-            "subprocess_runs": len(sample),
+    # RUSAGE_CHILDREN: the largest of every child waited for — the subprocess samples and whatever
+    # inkproof itself runs as a process (Ghostscript, a MuPDF worker); kilobytes on Linux.
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    return {"seed": seed, "count": count, "targets": list(targets), "tried": tally.tried,
+            "clean_error": tally.clean_error, "valid_proof": tally.valid_proof, "other": tally.other,
+            "others": tally.others, "subprocess_runs": len(sample),
             "in_process_peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-            "subprocess_peak_rss_mb": round(sub_rss / 2**20, 1),
+            "children_peak_rss_mb": round(max(children, sub_rss) / 2**20, 1),
             "seconds": round(time.perf_counter() - t0, 1), "line": tally.line()}

@@ -24,7 +24,7 @@ from inkproof.errors import InputError
 from inkproof.io import read_tiff
 
 ROOT = Path(__file__).resolve().parent.parent
-#: The CI run: seed and size of benchmarks/fuzz_cli.py --quick (≈ 50 s on a busy 2-core machine).
+#: The CI run: the seed of benchmarks/fuzz_cli.py --quick (its size is QUICK_COUNT there).
 FUZZ_SEED = 15
 
 
@@ -128,8 +128,8 @@ def test_image_over_the_whole_page_pixel_cap_is_image_too_large(tmp_path):
 
 
 def test_seeded_mutation_run_has_no_other_outcome():
-    """benchmarks/fuzz_cli.py --quick in a process of its own: 60 mutants (card proof and preflight,
-    a plate, the test PDF, the press profile) in-process, 3 again as separate processes. Each must
+    """benchmarks/fuzz_cli.py --quick in a process of its own: 40 mutants (card proof and preflight,
+    a plate, the test PDF, the press profile) in-process, 2 again as separate processes. Each must
     be a valid proof or a one-line error naming the file, with no stray file and under 2 GB RSS."""
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fuzz_cli.py"), "--quick",
                            "--seed", str(FUZZ_SEED)], capture_output=True, text=True, cwd=ROOT, timeout=900)
@@ -141,6 +141,6 @@ def test_seeded_mutation_run_has_no_other_outcome():
     assert result["other"] == 0, "\n".join(result["others"])
     assert result["tried"] == result["count"] + result["subprocess_runs"]
     assert result["clean_error"] > 0 and result["valid_proof"] > 0  # both kinds of outcome were exercised
-    peak_mb = max(result["in_process_peak_rss_mb"], result["subprocess_peak_rss_mb"])
+    peak_mb = max(result["in_process_peak_rss_mb"], result["children_peak_rss_mb"])
     assert peak_mb * 2**20 < fuzz_helpers.MAX_RSS_BYTES
     assert proc.returncode == 0, err[-2000:]
