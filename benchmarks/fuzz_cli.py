@@ -36,7 +36,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=15, help="seed of the mutants (default 15)")
     ap.add_argument("--subprocess", type=int, default=5, help="runs repeated as separate processes")
     ap.add_argument("--targets", default=",".join(fuzz_helpers.TARGETS),
-                    help=f"comma-separated subset of {','.join(fuzz_helpers.TARGETS)} (default: all)")
+                    help=f"comma-separated, from {','.join(fuzz_helpers.TARGETS + fuzz_helpers.EXTRA_TARGETS)} "
+                         f"(default: {','.join(fuzz_helpers.TARGETS)})")
     ap.add_argument("--quick", action="store_true", help=f"{QUICK_COUNT} mutants, {QUICK_SUBPROCESS} processes")
     args = ap.parse_args(argv)
     count, samples = (QUICK_COUNT, QUICK_SUBPROCESS) if args.quick else (args.count, args.subprocess)
@@ -50,9 +51,9 @@ def main(argv=None) -> int:
             print(f"\r[{bar:<30}] {done}/{total}", end="", flush=True)
 
     targets = tuple(t for t in args.targets.split(",") if t)
-    unknown = set(targets) - set(fuzz_helpers.TARGETS)
+    unknown = set(targets) - set(fuzz_helpers.TARGETS + fuzz_helpers.EXTRA_TARGETS)
     if unknown or not targets:
-        ap.error(f"unknown targets {sorted(unknown)} (choose from {', '.join(fuzz_helpers.TARGETS)})")
+        ap.error(f"unknown targets {sorted(unknown)}")
     result = fuzz_helpers.campaign(args.seed, count, subprocess_samples=samples, targets=targets,
                                    progress=progress)
     if tty:

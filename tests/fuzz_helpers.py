@@ -67,6 +67,8 @@ opacity = 0.9
 """
 #: The targets in the order mutants cycle through them.
 TARGETS = ("card", "icc", "card-preflight", "plates", "pdf")
+#: Further targets for focused runs (``--targets``): the test PDF through Ghostscript (~2 s a run).
+EXTRA_TARGETS = ("pdf-gs",)
 #: Seconds one in-process run may take before it counts as a hang (a card proof takes ~1 s).
 RUN_TIMEOUT_S = 90
 #: Peak resident memory a run may reach (issue #15: "never > 2 GB RSS").
@@ -256,12 +258,12 @@ def mutant(seed: int, index: int, targets: tuple[str, ...] = TARGETS) -> Mutant:
         mutated = f"in/plates/{victim.name}"
         what = f"{victim.name} {what}"
         argv = ("proof", "{sandbox}/in/plates/card(Cyan).tif", "-o", "{sandbox}/" + out)
-    elif target == "pdf":
-        data, what = _mutate(target, PDF.read_bytes(), rng)
+    elif target in ("pdf", "pdf-gs"):
+        data, what = _mutate("pdf", PDF.read_bytes(), rng)
         files = {"in/job.pdf": data, "in/inks.toml": PDF_INKS.encode()}
         mutated = "in/job.pdf"
         argv = ("proof", "{sandbox}/in/job.pdf", "--inks", "{sandbox}/in/inks.toml", "--dpi", PDF_DPI,
-                "-o", "{sandbox}/" + out)
+                "-o", "{sandbox}/" + out) + (("--pdf-engine", "gs") if target == "pdf-gs" else ())
     else:
         data, what = _mutate(target, ICC.read_bytes(), rng)
         files = {"in/card.tif": CARD.read_bytes(), "in/press.icc": data}
