@@ -248,6 +248,33 @@ class TestReadTiffErrors:
                                              r"\(262\) is stored as ASCII"):
             read_tiff(path)
 
+    def test_photoshop_resources_stored_as_numbers_are_a_note(self, tmp_path, rng):
+        """Tag 34377 retyped BYTE → SHORT (one damaged byte) gave tifffile's tuple of ints to bytes():
+        a ValueError traceback. Now the block is ignored with a note and the channels need names."""
+        path = write_cmyk(tmp_path / "job.tif", ramp(8, 5, rng), names=["Gold"])
+        with tifffile.TiffFile(path) as tif:
+            at = tif.pages.first.tags[34377].offset
+        data = bytearray(path.read_bytes())
+        data[at + 2:at + 4] = (3).to_bytes(2, "little")  # SHORT: twice the bytes, still inside the file
+        path.write_bytes(bytes(data))
+        job = read_tiff(path, spot_names=["Gold"])
+        assert job.names[-1] == "Gold"
+        assert any("Photoshop image resources (tag 34377) is stored as SHORT" in n for n in job.notes)
+
+    @pytest.mark.parametrize("resolution", [float("nan"), float("inf"), 1e12])
+    def test_damaged_resolution_falls_back_to_300_dpi(self, tmp_path, rng, resolution):
+        path = write_cmyk(tmp_path / "job.tif", ramp(8, 4, rng), resolution=(600, 600))
+        with tifffile.TiffFile(path) as tif:
+            tag = tif.pages.first.tags[282]
+            at, value_at = tag.offset, tag.valueoffset
+        data = bytearray(path.read_bytes())
+        data[at + 2:at + 4] = (12).to_bytes(2, "little")  # RATIONAL → DOUBLE: 8 bytes at the same place
+        data[value_at:value_at + 8] = np.float64(resolution).tobytes()
+        path.write_bytes(bytes(data))
+        job = read_tiff(path)
+        assert job.dpi == (300.0, 300.0)
+        assert any("assumed 300 dpi" in n for n in job.notes)
+
     def test_grey_tiff_is_not_a_print_job(self, tmp_path):
         path = tmp_path / "scan.tif"
         tifffile.imwrite(path, np.zeros((H, W), np.uint8), photometric="minisblack")
