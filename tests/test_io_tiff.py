@@ -9,6 +9,7 @@ import tifffile
 from inkproof.errors import InputError
 from inkproof.io import read_job, read_plates, read_tiff
 from inkproof.io.photoshop import ChannelDisplay, ChannelKind, build_image_resources
+from inkproof.io.tiff import check_tiff_header
 from inkproof.job import PROCESS_INKS, SpotHint
 
 # float32 coverage of an integer sample is exact to within float32 rounding of v / (2^bits − 1)
@@ -219,6 +220,60 @@ class TestReadTiffErrors:
         path.write_bytes(bytes(data))
         with pytest.raises(InputError, match=r"job\.tif: .*(zero-size|truncated or damaged)"):
             read_tiff(path)
+
+    @pytest.mark.parametrize("bigtiff", [False, True])
+    @pytest.mark.parametrize("layout", [{}, {"tile": (16, 16)}, {"planar": True, "rowsperstrip": 3}])
+    def test_header_check_reads_the_layout_tifffile_writes(self, tmp_path, rng, bigtiff, layout):
+        """The IFD 0 check (run before tifffile) agrees with tifffile on classic and BigTIFF files,
+        stripped, tiled and planar, and the file still reads."""
+        planes = ramp(16, 5, rng)
+        path = write_cmyk(tmp_path / "job.tif", planes, names=["Gold"], bigtiff=bigtiff, **layout)
+        header = check_tiff_header(path)
+        with tifffile.TiffFile(path) as tif:
+            page = tif.pages.first
+            assert (header.width, header.height, header.samples) == (page.imagewidth, page.imagelength, 5)
+            assert header.bits == (16,) * 5 and header.planar == (2 if layout.get("planar") else 1)
+            assert header.segments == len(page.dataoffsets)
+            assert header.tile == ((16, 16) if "tile" in layout else None)
+        assert read_tiff(path).names == ("Cyan", "Magenta", "Yellow", "Black", "Gold")
+
+    def test_integer_field_stored_as_text_is_named(self, tmp_path, rng):
+        path = write_cmyk(tmp_path / "job.tif", ramp(8, 4, rng))
+        with tifffile.TiffFile(path) as tif:
+            at = tif.pages.first.tags[262].offset  # PhotometricInterpretation's entry
+        data = bytearray(path.read_bytes())
+        data[at + 2:at + 4] = (2).to_bytes(2, "little")  # type ASCII
+        path.write_bytes(bytes(data))
+        with pytest.raises(InputError, match=r"job\.tif: damaged TIFF header: PhotometricInterpretation "
+                                             r"\(262\) is stored as ASCII"):
+            read_tiff(path)
+
+    def test_photoshop_resources_stored_as_numbers_are_a_note(self, tmp_path, rng):
+        """Tag 34377 retyped BYTE → SHORT (one damaged byte) gave tifffile's tuple of ints to bytes():
+        a ValueError traceback. Now the block is ignored with a note and the channels need names."""
+        path = write_cmyk(tmp_path / "job.tif", ramp(8, 5, rng), names=["Gold"])
+        with tifffile.TiffFile(path) as tif:
+            at = tif.pages.first.tags[34377].offset
+        data = bytearray(path.read_bytes())
+        data[at + 2:at + 4] = (3).to_bytes(2, "little")  # SHORT: twice the bytes, still inside the file
+        path.write_bytes(bytes(data))
+        job = read_tiff(path, spot_names=["Gold"])
+        assert job.names[-1] == "Gold"
+        assert any("Photoshop image resources (tag 34377) is stored as SHORT" in n for n in job.notes)
+
+    @pytest.mark.parametrize("resolution", [float("nan"), float("inf"), 1e12])
+    def test_damaged_resolution_falls_back_to_300_dpi(self, tmp_path, rng, resolution):
+        path = write_cmyk(tmp_path / "job.tif", ramp(8, 4, rng), resolution=(600, 600))
+        with tifffile.TiffFile(path) as tif:
+            tag = tif.pages.first.tags[282]
+            at, value_at = tag.offset, tag.valueoffset
+        data = bytearray(path.read_bytes())
+        data[at + 2:at + 4] = (12).to_bytes(2, "little")  # RATIONAL → DOUBLE: 8 bytes at the same place
+        data[value_at:value_at + 8] = np.float64(resolution).tobytes()
+        path.write_bytes(bytes(data))
+        job = read_tiff(path)
+        assert job.dpi == (300.0, 300.0)
+        assert any("assumed 300 dpi" in n for n in job.notes)
 
     def test_grey_tiff_is_not_a_print_job(self, tmp_path):
         path = tmp_path / "scan.tif"
