@@ -84,11 +84,22 @@ class TestFrameToRgbLinear:
         np.testing.assert_allclose(rgb[0, 0], [1.0, 0.2158605, 0.0], atol=SRGB_ATOL)
         np.testing.assert_allclose(rgb[0, 1], [0.0, 0.0, 10 / 255 / 12.92], atol=SRGB_ATOL)
 
-    @pytest.mark.parametrize("bad", [np.zeros((4, 4, 3), np.float32), np.zeros((4, 4), np.uint8),
+    @pytest.mark.parametrize("bad", [np.zeros((4, 4, 3), np.float64), np.zeros((4, 4), np.uint8),
                                      np.zeros((4, 4, 4), np.uint8), np.zeros((0, 4, 3), np.uint8)])
     def test_frame_that_is_not_uint8_bgr_raises_input_error(self, bad):
         with pytest.raises(InputError, match="uint8"):
             frame_to_rgb_linear(bad)
+
+    def test_float32_frame_is_linear_already_and_only_swaps_channels(self):
+        frame = np.array([[[0.5, 2.0, 40.0]]], np.float32)  # B, G, R radiance, above 1 allowed
+        np.testing.assert_array_equal(frame_to_rgb_linear(frame)[0, 0], [40.0, 2.0, 0.5])
+
+    @pytest.mark.parametrize("value", [-0.1, np.nan, np.inf])
+    def test_float32_frame_with_negative_or_non_finite_values_raises_input_error(self, value):
+        frame = np.full((2, 2, 3), 0.5, np.float32)
+        frame[1, 1, 0] = value
+        with pytest.raises(InputError, match="finite and ≥ 0"):
+            frame_to_rgb_linear(frame)
 
 
 class TestFrameConstruction:

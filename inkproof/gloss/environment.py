@@ -580,8 +580,9 @@ def frame_to_rgb_linear(frame_bgr: np.ndarray) -> np.ndarray:
     """Decode an 8-bit sRGB webcam frame in OpenCV channel order to linear RGB.
 
     ====== ========================================================================
-    Domain ``frame_bgr``: H×W×3 uint8, sRGB-encoded, channels B, G, R (OpenCV)
-    Range  H×W×3 float32 linear RGB in [0, 1], channels R, G, B
+    Domain ``frame_bgr``: H×W×3 uint8, sRGB-encoded, channels B, G, R (OpenCV); or
+           float32 linear radiance ≥ 0 (a scene-referred frame: only the channels swap)
+    Range  H×W×3 float32 linear RGB, channels R, G, B; in [0, 1] for uint8
     ====== ========================================================================
 
     Reference: IEC 61966-2-1 (sRGB) decoding, exact per 8-bit code. The one boundary where the
@@ -595,12 +596,17 @@ def frame_to_rgb_linear(frame_bgr: np.ndarray) -> np.ndarray:
 
 
 def _check_frame(frame_bgr) -> None:
-    if not isinstance(frame_bgr, np.ndarray) or frame_bgr.dtype != np.uint8 \
+    """A webcam frame: H×W×3 uint8 sRGB (display-referred) or float32 linear radiance
+    (scene-referred: an HDR frame, a merged bracket, a recovered frame), channels B, G, R."""
+    if not isinstance(frame_bgr, np.ndarray) or frame_bgr.dtype not in (np.uint8, np.float32) \
             or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3 or frame_bgr.size == 0:
         shape = getattr(frame_bgr, "shape", None)
         dtype = getattr(frame_bgr, "dtype", type(frame_bgr).__name__)
-        raise InputError(f"webcam frame must be a non-empty H×W×3 uint8 BGR image, "
-                         f"got {dtype} {shape}")
+        raise InputError(f"webcam frame must be a non-empty H×W×3 BGR image, uint8 sRGB or "
+                         f"float32 linear, got {dtype} {shape}")
+    if frame_bgr.dtype == np.float32 and not (np.isfinite(frame_bgr).all()
+                                              and frame_bgr.min() >= 0):
+        raise InputError("a linear (float32) webcam frame must be finite and ≥ 0")
 
 
 # The last frame decoded and its decode: a live loop hands the same frame to LightTracker.update
@@ -611,11 +617,13 @@ _LAST_DECODE: list = [None, None]  # [copy of the uint8 frame, its read-only lin
 
 
 def _decoded_bgr(frame_bgr: np.ndarray) -> np.ndarray:
-    """Linear float32 H×W×3 of a checked uint8 frame, channels still B, G, R (read-only): the
-    exact 8-bit sRGB table through cv2.LUT (~2× a numpy gather, no BGR->RGB pass over the
+    """Linear float32 H×W×3 of a checked frame, channels still B, G, R (a float32 frame is
+    linear already and passes through). uint8 (read-only result): the exact 8-bit sRGB table through cv2.LUT (~2× a numpy gather, no BGR->RGB pass over the
     full frame — callers swap channels on their small, resampled results)."""
     import cv2
 
+    if frame_bgr.dtype == np.float32:  # already linear (scene-referred): nothing to decode
+        return np.ascontiguousarray(frame_bgr)
     with _DECODE_LOCK:
         last, decoded = _LAST_DECODE
         if last is not None and last.shape == frame_bgr.shape and np.array_equal(last, frame_bgr):
@@ -770,12 +778,15 @@ def environment_from_frame(frame_bgr: np.ndarray, *, face_size: int = 256,
     """Cube-map environment and dominant light from one webcam frame (the paper's construction).
 
     ============ ==========================================================================
-    Domain       ``frame_bgr``: H×W×3 uint8 sRGB BGR (OpenCV), any size ≥ 1×1;
+    Domain       ``frame_bgr``: H×W×3 BGR (OpenCV order), any size ≥ 1×1: uint8 sRGB
+                 (display-referred, a webcam frame) or float32 linear radiance ≥ 0
+                 (scene-referred: an HDR frame, ``light.merge_bracket``,
+                 ``light.recover_frame``);
                  ``face_size``: power of two; ``light_grid``: (columns, rows) of blocks;
                  ``fill``: "repeat" | "inpaint" | "telea"; ``light``: a :class:`Light`
                  or None
     Range        :class:`Environment`, level 0 = (6, face_size, face_size, 3) float32
-                 linear radiance in [0, 1]
+                 linear radiance, in [0, 1] for a uint8 frame, unbounded for a float32 one
     ============ ==========================================================================
 
     Reference: Wucharz & Loviscach 2010, "Chrome, Gold and Silver on the Screen". Front (+Z) =
