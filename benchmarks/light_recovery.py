@@ -18,8 +18,8 @@ virtual webcam (tests/virtual_webcam.py) makes a 640 × 480 view at 60° across,
 
 Printed: CIEDE2000 mean and p95 of (b), (c), (d) against (a) over the card's metallic pixels,
 per panorama and eye, after the proof's own clamp and encode (the same ``render.finish``);
-the targets (c) mean ≤ 2.0, p95 ≤ 5.0 and (d) mean ≤ 1.0, p95 ≤ 3.0. Also the recovered light's
-gain beside the truth's (the clipped region's mean radiance over the clip level). Writes
+the targets (c) mean ≤ 2.0, p95 ≤ 5.0 and (d) mean ≤ 1.0, p95 ≤ 3.0. Also the dominant recovered
+light's gain beside the truth's (its clipped region's mean radiance over the clip level). Writes
 ``DIR/light_recovery.csv`` and ``DIR/light_recovery.png`` (ΔE00 per case, and recovered vs true
 gain) and prints one JSON object as the last line. The cube is built at the face size
 ``inkproof proof`` picks for the card. ``--quick``: the centre eye only; under a minute on 2 cores.
@@ -68,12 +68,12 @@ def card_lab(static, environment, eye) -> np.ndarray:
     return icc.xyz_to_lab(xyz.astype(np.float32))
 
 
-def true_gain(shot: vw.Shot, estimate: lightmod.ClippedLight) -> float:
+def true_gain(shot: vw.Shot, estimate: lightmod.ClippedLight | None) -> float:
     """Mean true radiance (brightest channel) over the clip level, weighted by the clipped weight
     (smallest channel) over the estimate's box: the gain that would be right there on average."""
-    x0, y0, x1, y1 = estimate.box_px
-    if x1 <= x0 or y1 <= y0:
+    if estimate is None:
         return 1.0
+    x0, y0, x1, y1 = estimate.box_px
     frame = np.ascontiguousarray(shot.frame_bgr[y0:y1, x0:x1])
     w = lightmod.clipped_weight(lightmod.frame_to_rgb_linear(frame).min(axis=2))
     truth = shot.rgb_linear[y0:y1, x0:x1].max(axis=2)
@@ -104,19 +104,21 @@ def main(argv=None) -> int:
         for name in vw.PANORAMAS:
             view, shot = vw.panorama_shot(name)
             frames, times = vw.bracket(view)
-            estimate = lightmod.estimate_clipped_light(shot.frame_bgr)
+            lights = lightmod.estimate_clipped_lights(shot.frame_bgr)
+            estimate = lights[0] if lights else None
             envs = {
                 "truth": environment_from_frame(np.ascontiguousarray(shot.rgb_linear[..., ::-1]),
                                                 face_size=face),
                 "8bit": environment_from_frame(shot.frame_bgr, face_size=face),
-                "recover": environment_from_frame(lightmod.recover_frame(shot.frame_bgr, estimate),
+                "recover": environment_from_frame(lightmod.recover_frame(shot.frame_bgr, lights),
                                                   face_size=face),
                 "bracket": environment_from_frame(lightmod.merge_bracket(frames, times, reference=int(np.argmax(times))),
                                                   face_size=face),
             }
-            gains[name] = {"recovered": round(estimate.gain, 3), "true": round(true_gain(shot, estimate), 3),
-                           "falloff_stops_per_px": round(estimate.falloff_stops_per_px, 4),
-                           "clipped_px": estimate.clipped_px,
+            gains[name] = {"recovered": round(estimate.gain if estimate else 1.0, 3),
+                           "true": round(true_gain(shot, estimate), 3),
+                           "falloff_stops_per_px": round(estimate.falloff_stops_per_px if estimate else 0.0, 4),
+                           "lights": len(lights),
                            "clipped_share": round(shot.clipped_share, 4)}
             progress.advance(task)
             for eye_name, eye in eyes.items():

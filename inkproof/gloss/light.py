@@ -54,42 +54,41 @@ changes, which :class:`ClippedLightTracker` steadies over a stream.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from inkproof.errors import InputError
-from inkproof.gloss.environment import frame_to_rgb_linear  # noqa: F401  (re-exported)
+from inkproof.gloss.environment import LIGHT_TIME_CONSTANT_S, frame_to_rgb_linear
 
 CLIP_START = 0.85   # linear: code 237 of sRGB; below it a channel is not clipped at all
 CLIP_FULL = 0.95    # linear: code 249; from here on fully clipped (JPEG rings a few codes)
-RING_PX = 4         # the falloff is measured over this many 1-px rings around the light
+RING_PX = 4         # the falloff is measured over this many 1-px rings around a light
 MAX_STOPS = 8.0     # never more than 2^8 over the clip level (a bare bulb is ~ 6–10 stops)
+MAX_LIGHTS = 4      # the dominant light and the next three largest clipped regions
+MIN_LIGHT_PX = 4    # clipped regions smaller than this are specks (noise, glints), not lights
 LIGHT_GRID = (16, 12)  # as environment_from_frame's light grid
 
 
 @dataclass(frozen=True)
 class ClippedLight:
-    """The dominant clipped light of one frame, as the estimator sees it.
+    """One clipped light of a frame, as the estimator sees it.
 
-    ``gain``: factor ≥ 1 on the fully clipped pixels of the light's box (1: nothing to recover);
-    ``box_px``: (x0, y0, x1, y1) the light's region in frame pixels (x1, y1 exclusive), its
-    connected component grown by ``RING_PX``; ``clipped_px``: its fully clipped pixels;
-    ``falloff_stops_per_px``: the fitted falloff s outside it (0: flat or rising).
+    ``box_px``: (x0, y0, x1, y1) where its gain applies, frame pixels (x1, y1 exclusive): the
+    region's bounding box grown by ``RING_PX``; ``gain``: factor ≥ 1 on the fully clipped
+    weight there; ``falloff_stops_per_px``: the fitted falloff s outside the region (0: flat or
+    rising); ``area_px``: its fully clipped pixels.
     """
 
-    gain: float
     box_px: tuple[int, int, int, int]
-    clipped_px: int
+    gain: float
     falloff_stops_per_px: float
+    area_px: int
 
     @property
     def stops(self) -> float:
         return math.log2(self.gain)
-
-
-NO_LIGHT = ClippedLight(1.0, (0, 0, 0, 0), 0, 0.0)
 
 
 def clipped_weight(v_linear: np.ndarray) -> np.ndarray:
@@ -111,33 +110,55 @@ def _linear_bgr_u8(frame_bgr: np.ndarray) -> np.ndarray:
     return _decoded_bgr(frame_bgr)
 
 
-def estimate_clipped_light(frame_bgr: np.ndarray, *, light_grid=LIGHT_GRID) -> ClippedLight:
-    """The dominant clipped light of an 8-bit webcam frame (module docstring, steps 1–4).
+def estimate_clipped_lights(frame_bgr: np.ndarray, *,
+                            light_grid=LIGHT_GRID) -> tuple[ClippedLight, ...]:
+    """The clipped lights of an 8-bit webcam frame (module docstring, steps 1–4), the dominant
+    one (the region overlapping the brightest block most) first, then the largest others, at
+    most ``MAX_LIGHTS``.
 
-    Domain: ``frame_bgr`` H×W×3 uint8 sRGB BGR. Range: :class:`ClippedLight`, always finite,
-    gain in [1, 2^MAX_STOPS]; :data:`NO_LIGHT` (gain 1) when no pixel is fully clipped.
+    Domain: ``frame_bgr`` H×W×3 uint8 sRGB BGR. Range: a tuple of :class:`ClippedLight`, empty
+    when no region of ``MIN_LIGHT_PX`` pixels is fully clipped; every gain finite, in
+    [1, 2^MAX_STOPS].
     """
     linear = _linear_bgr_u8(frame_bgr)
     height, width = linear.shape[:2]
     full = clipped_weight(linear.min(axis=2))
     mask = (full > 0.5).astype(np.uint8)
     if not mask.any():
-        return NO_LIGHT
+        return ()
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    areas = stats[:, cv2.CC_STAT_AREA].astype(np.int64)
+    areas[0] = 0
     # the brightest block: most fully clipped weight (the paper's block, on what clipped)
     cols, rows = light_grid
     blocks = cv2.resize(full, (cols, rows), interpolation=cv2.INTER_AREA).reshape(rows, cols)
     r, c = np.unravel_index(int(np.argmax(blocks)), blocks.shape)
     y0, y1 = int(r * height / rows), max(int(math.ceil((r + 1) * height / rows)), 1)
     x0, x1 = int(c * width / cols), max(int(math.ceil((c + 1) * width / cols)), 1)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     inside = np.bincount(labels[y0:y1, x0:x1].ravel(), minlength=count)
     inside[0] = 0
-    k = int(np.argmax(inside))
-    bx, by, bw, bh = (int(v) for v in stats[k, :4])
+    dominant = int(np.argmax(inside))
+    others = [int(k) for k in np.argsort(-areas, kind="stable") if k != dominant]
+    lights = []
+    for k in [dominant, *others][:MAX_LIGHTS]:
+        if areas[k] < MIN_LIGHT_PX:
+            continue
+        lights.append(_clipped_region_light(linear, labels, stats[k], k))
+    return tuple(lights)
+
+
+def _clipped_region_light(linear: np.ndarray, labels: np.ndarray, stat, k: int) -> ClippedLight:
+    """Steps 3–4 for connected region ``k``: falloff fitted over the rings around it, the gain
+    its mean continued inwards over the region's inside distances."""
+    height, width = labels.shape
+    bx, by, bw, bh = (int(v) for v in stat[:4])
     box = (max(bx - RING_PX, 0), max(by - RING_PX, 0),
            min(bx + bw + RING_PX, width), min(by + bh + RING_PX, height))
     component = (labels[box[1]:box[3], box[0]:box[2]] == k).astype(np.uint8)
-    d_in = cv2.distanceTransform(component, cv2.DIST_L2, 5)
+    # a 1-px frame of background around the box, so the region's distance to its edge is not cut
+    # off at the frame's border: a region touching the border continues beyond it
+    padded = cv2.copyMakeBorder(component, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
+    d_in = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1]
     d_out = cv2.distanceTransform(1 - component, cv2.DIST_L2, 5)
     log_v = np.log2(np.maximum(linear[box[1]:box[3], box[0]:box[2]].max(axis=2), 1 / 4096))
     ring = np.minimum(np.ceil(d_out), RING_PX + 1).astype(np.int64)  # 1 … RING_PX, 0 inside
@@ -150,28 +171,98 @@ def estimate_clipped_light(frame_bgr: np.ndarray, *, light_grid=LIGHT_GRID) -> C
         means = sums[have] / counts[have]
         slope = max(-float(np.polyfit(d, means, 1)[0]), 0.0)  # stops lost per px outwards
     stops = np.minimum(slope * d_in[component > 0], MAX_STOPS)
-    gain = float(np.mean(np.exp2(stops))) if stops.size else 1.0
-    return ClippedLight(gain, box, int(component.sum()), slope)
+    return ClippedLight(box, float(np.mean(np.exp2(stops))), slope, int(component.sum()))
 
 
-def recover_frame(frame_bgr: np.ndarray, light: ClippedLight | None = None) -> np.ndarray:
-    """The 8-bit frame as scene-referred radiance: the clipped light reinstated.
+def light_gain(x_px, y_px, full_weight, lights) -> np.ndarray:
+    """Per-pixel gain of the reinstated lights: 1 + w · (gain − 1) of the first light whose box
+    holds the pixel, 1 outside every box (module docstring, step 4).
 
-    Domain: ``frame_bgr`` H×W×3 uint8 sRGB BGR; ``light`` from :func:`estimate_clipped_light`
+    Domain: integer pixel coordinates ``x_px``, ``y_px`` and the fully clipped weight
+    ``full_weight`` (broadcast together); ``lights`` as :func:`estimate_clipped_lights` returns
+    them. Range: float32 ≥ 1. Pointwise given the lights, so the viewer's cube_band.frag
+    evaluates the same rule from uniforms.
+    """
+    x, y = np.asarray(x_px), np.asarray(y_px)
+    w = np.asarray(full_weight, np.float32)
+    gain = np.ones(np.broadcast(x, y, w).shape, np.float32)
+    taken = np.zeros(gain.shape, bool)
+    for light in lights:
+        x0, y0, x1, y1 = light.box_px
+        here = (x >= x0) & (x < x1) & (y >= y0) & (y < y1) & ~taken
+        gain = np.where(here, 1 + w * np.float32(light.gain - 1), gain)
+        taken |= here
+    return gain
+
+
+def recover_frame(frame_bgr: np.ndarray, lights=None) -> np.ndarray:
+    """The 8-bit frame as scene-referred radiance: its clipped lights reinstated.
+
+    Domain: ``frame_bgr`` H×W×3 uint8 sRGB BGR; ``lights`` from :func:`estimate_clipped_lights`
     (of this frame, or steadied over a stream), None: estimated here. Range: H×W×3 float32
-    linear BGR ≥ 0: the sRGB decode, times 1 + (gain − 1) · w inside the light's box, w the
-    clipped weight of the pixel's smallest channel (a pointwise rule: the viewer's shader
-    applies the same one with the box and gain as uniforms).
+    linear BGR ≥ 0: the sRGB decode times :func:`light_gain` (1 outside the lights' boxes; w
+    the clipped weight of the pixel's smallest channel).
     """
     linear = _linear_bgr_u8(frame_bgr)
-    light = estimate_clipped_light(frame_bgr) if light is None else light
+    lights = estimate_clipped_lights(frame_bgr) if lights is None else tuple(lights)
     out = np.array(linear, np.float32)
-    x0, y0, x1, y1 = light.box_px
-    if light.gain > 1 and x1 > x0 and y1 > y0:
-        region = out[y0:y1, x0:x1]
-        w = clipped_weight(region.min(axis=2))
-        region *= (1 + np.float32(light.gain - 1) * w)[..., None]
+    if not lights:
+        return out
+    x0 = min(light.box_px[0] for light in lights)
+    y0 = min(light.box_px[1] for light in lights)
+    x1 = max(light.box_px[2] for light in lights)
+    y1 = max(light.box_px[3] for light in lights)
+    region = out[y0:y1, x0:x1]
+    ys, xs = np.mgrid[y0:y1, x0:x1]
+    region *= light_gain(xs, ys, clipped_weight(region.min(axis=2)), lights)[..., None]
     return out
+
+
+def scene_referred_frame(frame_bgr: np.ndarray, *, recover: bool = True) -> np.ndarray:
+    """A webcam frame ready for ``environment_from_frame``: a float32 (scene-referred) frame as
+    it is; an 8-bit one with its clipped light reinstated (:func:`recover_frame`), or as it is
+    when ``recover`` is False (the display-referred frame, as before the light model)."""
+    if frame_bgr.dtype == np.float32 or not recover:
+        return frame_bgr
+    return recover_frame(frame_bgr)
+
+
+@dataclass
+class ClippedLightTracker:
+    """The clipped lights over a stream of 8-bit frames (the live viewer): one estimate per
+    frame, each light's gain eased in log2 from the light of the previous frame whose box
+    overlaps it most (none: from gain 1, the light comes on), with the time constant of
+    ``environment.LightTracker`` (a = 1 − exp(−Δt / τ)), so that the reinstated light neither
+    flickers as its region's size jitters nor pops in at full strength; the boxes are the
+    frame's own (they say where, not how bright). ``lights``: returned last (() at first)."""
+
+    time_constant_s: float = LIGHT_TIME_CONSTANT_S
+    lights: tuple[ClippedLight, ...] = ()
+    _t: float | None = None
+
+    def update(self, frame_bgr: np.ndarray, timestamp_s: float | None = None):
+        from inkproof.tracking import next_frame_time
+
+        estimate = estimate_clipped_lights(frame_bgr)
+        first = self._t is None
+        previous, self._t = self._t, next_frame_time(self._t, timestamp_s, 30.0)
+        if first or self.time_constant_s <= 0:
+            self.lights = estimate
+            return estimate
+        a = -math.expm1(-(self._t - previous) / self.time_constant_s)
+        eased = []
+        for light in estimate:
+            overlaps = [_overlap(light.box_px, old.box_px) for old in self.lights]
+            before = self.lights[int(np.argmax(overlaps))].stops if overlaps and max(overlaps) > 0 \
+                else 0.0
+            eased.append(replace(light, gain=float(2.0 ** (before + a * (light.stops - before)))))
+        self.lights = tuple(eased)
+        return self.lights
+
+
+def _overlap(a, b) -> int:
+    """Pixels shared by boxes (x0, y0, x1, y1) ``a`` and ``b``."""
+    return max(0, min(a[2], b[2]) - max(a[0], b[0])) * max(0, min(a[3], b[3]) - max(a[1], b[1]))
 
 
 # ----------------------------------------------------------------------------------------------
