@@ -88,8 +88,9 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     S = argparse.SUPPRESS  # unset options stay absent so config files can fill them
     g = p.add_argument_group("light and view")
     src = g.add_mutually_exclusive_group()
-    src.add_argument("--webcam", default=S, metavar="IMAGE|INDEX",
-                     help="webcam frame (image file) or camera index: lights the print and places the viewer")
+    src.add_argument("--webcam", default=S, metavar="IMAGE|HDR|INDEX",
+                     help="webcam frame (image file, or a linear .exr/.hdr frame) or camera index (exposure-bracketed "
+                          "where the camera allows): lights the print and places the viewer")
     src.add_argument("--env", default=S, metavar="PRESET|FILE",
                      help="environment instead of a webcam: a preset (studio, office, overcast) or an .hdr/.exr file")
     g.add_argument("--eye", type=_eye, default=S, metavar="X,Y,Z",

@@ -36,10 +36,13 @@ def view_setup(opts: dict, *, face_size: int | None = None) -> ViewSetup:
 
     size = face_size if opts["cube_size"] in (None, "auto") else int(opts["cube_size"])
     if opts["webcam"] is not None:
-        from inkproof.io.camera import load_frame
-        frame = load_frame(str(opts["webcam"]))
-        env = envmod.environment_from_frame(frame, face_size=size)
-        pose = tracking.locate_head(frame)
+        from inkproof.gloss.light import scene_referred_frame
+        from inkproof.io.camera import display_frame, load_frame
+        # scene-referred light (docs/model.md, "Light model"): an HDR frame or a camera's merged
+        # exposure bracket as it is, one 8-bit frame with its clipped lights reinstated
+        frame = load_frame(str(opts["webcam"]), bracket=True)
+        env = envmod.environment_from_frame(scene_referred_frame(frame), face_size=size)
+        pose = tracking.locate_head(display_frame(frame))
         eye, source = tuple(float(v) for v in pose.eye_mm), ("face" if pose.found else "default (no face found)")
     else:
         env = envmod.load_environment(opts["env"] or "studio", face_size=size)

@@ -245,3 +245,55 @@ def test_preflight_from_the_command_line_reports_and_sets_the_exit_code(tmp_path
     code, out, _ = run("preflight", str(examples_dir / "job-no-metal.tif"), "--rules", str(relaxed))
     assert code in (ExitStatus.OK, ExitStatus.WARNINGS)
     assert run("preflight", str(tmp_path / "missing.pdf"))[0] == ExitStatus.BAD_INPUT
+
+
+def _write_exr(path, rgb):
+    import OpenImageIO as oiio
+
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 3, oiio.FLOAT))
+    assert out.write_image(np.ascontiguousarray(rgb, np.float32))
+    out.close()
+
+
+@pytest.mark.parametrize("suffix", [".exr", ".hdr"])
+def test_proof_accepts_a_scene_referred_webcam_frame(tmp_path, examples_dir, frames, suffix):
+    """``--webcam frame.exr|.hdr``: linear radiance over the clip (a lamp at 40× the room) lights
+    the gold brighter than the same frame clipped to 8 bits does."""
+    import cv2
+
+    from inkproof.io.camera import load_frame
+
+    room = load_frame(str(frames / FRAME)).astype(np.float32) / 255
+    linear = np.where(room <= 0.04045, room / 12.92, ((room + 0.055) / 1.055) ** 2.4)[..., ::-1]
+    linear[150:330, 240:400] = 40.0  # a lamp behind the viewer, where the gold reflects
+    hdr = tmp_path / f"frame{suffix}"
+    if suffix == ".exr":
+        _write_exr(hdr, linear)
+    else:
+        assert cv2.imwrite(str(hdr), np.ascontiguousarray(linear[..., ::-1]))
+    clipped = tmp_path / "frame.png"
+    assert cv2.imwrite(str(clipped), np.rint(np.clip(room, 0, 1) * 255).astype(np.uint8))
+    lit, flat = tmp_path / "hdr.png", tmp_path / "flat.png"
+    code, _, err = run("proof", str(examples_dir / "card.tif"), "--webcam", str(hdr), "--eye", "0,0,500",
+                       "-o", str(lit))
+    assert code == ExitStatus.OK, err
+    code, _, err = run("proof", str(examples_dir / "card.tif"), "--webcam", str(clipped), "--eye", "0,0,500",
+                       "-o", str(flat))
+    assert code == ExitStatus.OK, err
+    gold = np.asarray(Image.open(examples_dir / "card-plates" / "card(Gold).tif")) < 128  # 255 = no ink
+    lit_px = np.asarray(Image.open(lit).convert("L"), np.float32)
+    flat_px = np.asarray(Image.open(flat).convert("L"), np.float32)
+    assert lit_px[gold].mean() > flat_px[gold].mean() + 5
+
+
+@pytest.mark.parametrize("content", [b"", b"#?RADIANCE\nnot really\n", b"\x76\x2f\x31\x01garbage"])
+def test_bad_hdr_webcam_frame_is_one_line_exit_2_and_no_output(tmp_path, examples_dir, content):
+    bad = tmp_path / "cam.hdr"
+    bad.write_bytes(content)
+    target = tmp_path / "out" / "proof.png"
+    target.parent.mkdir()
+    code, out, err = run("proof", str(examples_dir / "card.tif"), "--webcam", str(bad), "-o", str(target))
+    assert code == ExitStatus.BAD_INPUT, err
+    assert err.count("\n") == 1 and err.startswith("inkproof: error: ") and "cam.hdr" in err, err
+    assert "Traceback" not in err and list(target.parent.iterdir()) == []

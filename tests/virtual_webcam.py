@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from inkproof.gloss.environment import REC709_LUMINANCE, _direction_to_equirect_uv, _equirect_bilinear
+from inkproof.io.camera import display_frame
 
 FRAME_SIZE = (640, 480)       # (width, height)
 FOV_DEG = 60.0                # horizontal, tracking.CameraModel's laptop webcam
@@ -112,12 +113,6 @@ def meter(radiance_rgb: np.ndarray, target: float = METER_TARGET) -> float:
     return float(2.0 ** ((lo + hi) / 2))
 
 
-def srgb_encode(rgb_linear: np.ndarray) -> np.ndarray:
-    """IEC 61966-2-1 encoding of linear values clipped to [0, 1] (the response the tests know)."""
-    x = np.clip(rgb_linear, 0, 1)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
 def capture(radiance_rgb: np.ndarray, exposure: float, *, seed: int = SEED,
             jpeg_quality: int | None = JPEG_QUALITY) -> np.ndarray:
     """The webcam's uint8 BGR frame of ``radiance_rgb`` at linear ``exposure``: noise, clip,
@@ -126,8 +121,7 @@ def capture(radiance_rgb: np.ndarray, exposure: float, *, seed: int = SEED,
     rng = np.random.default_rng(seed)
     sigma = np.sqrt(SHOT_NOISE * np.clip(signal, 0, 1) + READ_NOISE ** 2)
     noisy = signal + sigma * rng.standard_normal(signal.shape).astype(np.float32)
-    code = np.rint(srgb_encode(noisy) * 255).astype(np.uint8)[..., ::-1]
-    code = np.ascontiguousarray(code)
+    code = display_frame(np.ascontiguousarray(noisy[..., ::-1]))  # clip, sRGB, 8 bits
     if jpeg_quality is None:
         return code
     ok, data = cv2.imencode(".jpg", code, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
