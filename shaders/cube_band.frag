@@ -31,8 +31,41 @@ uniform ivec2 uFrameSize;   // W, H
 uniform int uN;             // face size n
 uniform int uM;             // strip columns on a side face, m
 uniform int uB;             // frame strip width b, pixels
+// The frame's clipped lights, reinstated (inkproof/gloss/light.py, light_gain / recover_frame;
+// docs/model.md "Light model"): a pixel in box k (the first that holds it) is multiplied by
+// 1 + w·(gain_k − 1), w = smoothstep(CLIP_START, CLIP_FULL, its smallest channel). The boxes and
+// gains come from the server per camera frame (/api/frame's light.clipped).
+const int MAX_LIGHTS = 4;   // light.MAX_LIGHTS
+const float CLIP_START = 0.85;  // light.CLIP_START (linear)
+const float CLIP_FULL = 0.95;   // light.CLIP_FULL
+uniform int uLightCount;
+uniform ivec4 uLightBox[MAX_LIGHTS];  // x0, y0, x1, y1 frame pixels, x1 / y1 exclusive
+uniform float uLightGain[MAX_LIGHTS];
 
 out vec4 fragColor;
+
+// light.light_gain: the gain of frame pixel p of linear colour rgb.
+float lightGain(ivec2 p, vec3 rgb) {
+    for (int k = 0; k < MAX_LIGHTS; ++k) {
+        if (k >= uLightCount) break;
+        ivec4 b = uLightBox[k];
+        if (p.x >= b.x && p.x < b.z && p.y >= b.y && p.y < b.w) {
+            float w = smoothstep(CLIP_START, CLIP_FULL, min(rgb.r, min(rgb.g, rgb.b)));
+            return 1.0 + w * (uLightGain[k] - 1.0);
+        }
+    }
+    return 1.0;
+}
+
+// Whether the frame pixels [xlo, xhi] × [ylo, yhi] meet a light's box.
+bool touchesLight(int xlo, int xhi, int ylo, int yhi) {
+    for (int k = 0; k < MAX_LIGHTS; ++k) {
+        if (k >= uLightCount) break;
+        ivec4 b = uLightBox[k];
+        if (xhi >= b.x && xlo < b.z && yhi >= b.y && ylo < b.w) return true;
+    }
+    return false;
+}
 
 // One axis of environment._resize: box average (_area_weights: source pixel j weighs its overlap
 // with [e0, e1) = [i·n_in/n_out, (i+1)·n_in/n_out), / (e1 − e0)) when shrinking, linear
@@ -79,6 +112,22 @@ vec3 resampleCell(int x0, int width, int cols, int i, int row, int H, int n) {
     Axis ay = resampleAxis(row, H, n);
     vec2 size = vec2(uFrameSize);
     vec3 acc = vec3(0.0);
+    if (touchesLight(x0 + ax.lo, x0 + ax.hi, ay.lo, ay.hi)) {
+        // near a reinstated light the gain is per pixel: every pixel fetched on its own (decoded
+        // by the sRGB texture), weighted, multiplied, then summed — no two-pixel taps
+        for (int r = ay.lo; r <= ay.hi; ++r) {
+            float wy = axisWeight(ay, r);
+            if (!(wy > 0.0)) continue;
+            for (int c = ax.lo; c <= ax.hi; ++c) {
+                float wx = axisWeight(ax, c);
+                if (!(wx > 0.0)) continue;
+                ivec2 p = ivec2(x0 + c, r);
+                vec3 v = texelFetch(uFrame, p, 0).rgb;
+                acc += wy * wx * v * lightGain(p, v);
+            }
+        }
+        return acc;
+    }
     for (int r = ay.lo; r <= ay.hi; r += 2) {
         // rows r and r + 1 (if it is still in the cell) as one tap
         float wy1 = axisWeight(ay, r);

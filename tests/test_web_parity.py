@@ -23,6 +23,7 @@ import pytest
 from chromium import launch, require_chromium
 from inkproof import render
 from inkproof.gloss.environment import environment_from_frame, load_environment
+from inkproof.gloss.light import recover_frame
 from inkproof.output import quantize
 from inkproof.web.server import ViewServer
 
@@ -121,7 +122,12 @@ def page_pixels(srv: ViewServer, eye, name: str, *, freeze: bool = True) -> np.n
 
 def python_pixels(srv: ViewServer, frame_png: Path, eye) -> np.ndarray:
     """The Python renderer's 8-bit proof of the same static layers, frame and eye."""
-    environment = environment_from_frame(cv2.imread(str(frame_png)), face_size=srv.scene()["face_size"])
+    # the frame's clipped lights reinstated, as `inkproof proof --webcam FRAME` does (issue #12);
+    # the page gets them from /api/frame?still=1 and cube_band.frag applies them. They matter
+    # here: from EYE_CENTRE the gold with and without them differs by ΔE00 9.7 mean (measured),
+    # ten times the parity budget, so the centre-eye comparison pins the GPU's recovery too
+    environment = environment_from_frame(recover_frame(cv2.imread(str(frame_png))),
+                                         face_size=srv.scene()["face_size"])
     return quantize(render.finish(srv.static, render.render_view(srv.static, environment, eye)), 8)
 
 

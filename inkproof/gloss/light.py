@@ -218,6 +218,15 @@ def recover_frame(frame_bgr: np.ndarray, lights=None) -> np.ndarray:
     return out
 
 
+def clipped_lights_json(lights, frame_size) -> dict:
+    """The lights as the viewer's uniforms take them (cube_band.frag): ``clipped``, at most
+    ``MAX_LIGHTS`` of {``box_px`` [x0, y0, x1, y1], ``gain``} (the first box holding a pixel
+    wins), and ``frame_size`` [W, H], the frame whose pixels the boxes count."""
+    return {"clipped": [{"box_px": [int(v) for v in light.box_px], "gain": float(light.gain)}
+                        for light in tuple(lights)[:MAX_LIGHTS]],
+            "frame_size": [int(v) for v in frame_size]}
+
+
 def scene_referred_frame(frame_bgr: np.ndarray, *, recover: bool = True) -> np.ndarray:
     """A webcam frame ready for ``environment_from_frame``: a float32 (scene-referred) frame as
     it is; an 8-bit one with its clipped light reinstated (:func:`recover_frame`), or as it is

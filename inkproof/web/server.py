@@ -39,6 +39,7 @@ from urllib.parse import parse_qs
 import numpy as np
 
 from inkproof.errors import InkproofError, InputError, OutputError
+from inkproof.gloss.light import ClippedLightTracker, clipped_lights_json, estimate_clipped_lights, recover_frame
 from inkproof.web import layers as L
 
 HOST = "127.0.0.1"
@@ -185,6 +186,9 @@ class ViewServer:
         self._head = HeadTracker()
         self._t: float | None = None
         self._last_frame = frame
+        # the frame's clipped lights, reinstated in its environment (gloss/light.py; issue #12)
+        self._clipped_tracker = ClippedLightTracker()
+        self._last_clipped = () if frame is None else estimate_clipped_lights(frame)
         self._eye_mm = self.default_eye_mm
         self._uploaded = self._uploaded_bytes = None
         self._uploaded_name = "upload"
@@ -335,8 +339,8 @@ class ViewServer:
 
         n = self._face_size()
         if spec == "webcam":
-            frame, light = self._frame_for_proof(frame_b64)
-            return envmod.environment_from_frame(frame, face_size=n, light=light)
+            frame, light, clipped = self._frame_for_proof(frame_b64)
+            return envmod.environment_from_frame(recover_frame(frame, clipped), face_size=n, light=light)
         if spec == "uploaded":
             if self._uploaded is None:
                 raise InputError("no environment has been uploaded yet")
@@ -361,14 +365,15 @@ class ViewServer:
             except (binascii.Error, ValueError):
                 raise InputError("save-proof: 'frame' is not valid base64") from None
             frame = L.decode_frame(data, what="save-proof frame")
+            clipped = estimate_clipped_lights(frame)
         else:
             with self._track_lock:
-                frame = self._last_frame
+                frame, clipped = self._last_frame, self._last_clipped
             if frame is None:
                 raise InputError("no camera frame yet: post one to /api/frame or pass 'frame' (base64 JPEG)")
         with self._track_lock:
             light = self._last_light
-        return frame, light
+        return frame, light, clipped
 
     def _environment_response(self, env) -> tuple[bytes, dict]:
         cube = L.cube_f16(env)
@@ -390,11 +395,12 @@ class ViewServer:
         if still:
             from inkproof.gloss.environment import environment_from_frame
             pose = locate_head(frame)
-            light = environment_from_frame(frame, face_size=self._face_size()).light
+            clipped = estimate_clipped_lights(frame)
+            light = environment_from_frame(recover_frame(frame, clipped), face_size=self._face_size()).light
             with self._track_lock:
-                self._last_frame, self._last_light = frame, light
+                self._last_frame, self._last_light, self._last_clipped = frame, light, clipped
                 self._eye_mm = tuple(float(v) for v in pose.eye_mm)
-            return self._frame_answer(pose, light, frame_time_ms, start)
+            return self._frame_answer(pose, light, clipped, frame.shape[1::-1], frame_time_ms, start)
         t_s = None
         if frame_time_ms is not None:
             try:
@@ -409,18 +415,21 @@ class ViewServer:
             t = next_frame_time(self._t, t_s, NOMINAL_FPS)
             pose = self._head.update(frame, t)
             light = self._light_tracker.update(frame, t)
+            clipped = self._clipped_tracker.update(frame, t)
             self._t = t
             self._last_frame = frame
             self._last_light = light
+            self._last_clipped = clipped
             self._eye_mm = tuple(float(v) for v in pose.eye_mm)
-        return self._frame_answer(pose, light, frame_time_ms, start)
+        return self._frame_answer(pose, light, clipped, frame.shape[1::-1], frame_time_ms, start)
 
     @staticmethod
-    def _frame_answer(pose, light, frame_time_ms, start: float) -> dict:
+    def _frame_answer(pose, light, clipped, frame_size, frame_time_ms, start: float) -> dict:
         return {"eye_mm": [float(v) for v in pose.eye_mm], "found": bool(pose.found),
                 "raw_eye_mm": None if pose.raw_eye_mm is None else [float(v) for v in pose.raw_eye_mm],
                 "face_px": None if pose.face_px is None else [int(v) for v in pose.face_px],
-                "light": L.light_json(light), "frame_time": _echo_time(frame_time_ms),
+                "light": {**L.light_json(light), **clipped_lights_json(clipped, frame_size)},
+                "frame_time": _echo_time(frame_time_ms),
                 "server_ms": round((time.perf_counter() - start) * 1000.0, 3)}
 
     # --- inks ----------------------------------------------------------------------------------

@@ -220,7 +220,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     scene: null, layers: null, normals: null, dfg: null, encode: null, encodeTable: null,
     tiles: null, pageMesh: null, fullPageMesh: null, levelsRead: null,
     n0: 0, plan: [], alphas: [0], boxLevels: [], geometry: new Map(), atlas: null, layout: null,
-    frameInput: null, band: null, bandKey: '',
+    frameInput: null, band: null, bandKey: '', clippedLights: [], clippedFrameSize: null, clippedDirty: false,
     source: null, sourceKind: null, cubePending: null, lastCube: null, frameDirty: false, envDirty: false, envVersion: 0,
     videoCallback: null, videoFrames: 0, sourceSetAt: 0,
     computed: null,  // per level j ≥ 1, per face: the padded texel rectangle prefiltered so far
@@ -466,6 +466,20 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       gl.uniform1i(u.uN, n);
       gl.uniform1i(u.uM, m);
       gl.uniform1i(u.uB, b);
+      // the frame's clipped lights (server: gloss/light.py), boxes scaled to this texture's size
+      const lights = state.clippedLights.slice(0, 4);
+      const sx = state.clippedFrameSize ? W / state.clippedFrameSize[0] : 1;
+      const sy = state.clippedFrameSize ? H / state.clippedFrameSize[1] : 1;
+      const boxes = new Int32Array(16);
+      const gains = new Float32Array(4);
+      lights.forEach((l, k) => {
+        const [x0, y0, x1, y1] = l.box_px;
+        boxes.set([Math.round(x0 * sx), Math.round(y0 * sy), Math.round(x1 * sx), Math.round(y1 * sy)], 4 * k);
+        gains[k] = l.gain;
+      });
+      gl.uniform1i(u.uLightCount, lights.length);
+      gl.uniform4iv(u.uLightBox, boxes);
+      gl.uniform1fv(u.uLightGain, gains);
     });
     pass('cube_faces', state.boxLevels[0], [0, 0, n, 6 * n], [['uBand', state.band]], (u) => {
       gl.uniform1i(u.uN, n);
@@ -548,9 +562,10 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       if ((state.frameDirty || noCallbacks) && buildLevel0FromFrame(true)) {
         state.frameDirty = false;
         state.envDirty = true;
-      } else if (force && buildLevel0FromFrame(!state.frameInput)) {
+      } else if ((force || state.clippedDirty) && buildLevel0FromFrame(!state.frameInput)) {
         state.envDirty = true;  // the worst case: the cube again from the frame already uploaded
       }
+      state.clippedDirty = false;
     } else if (state.sourceKind === 'cube' && state.cubePending) {
       const { n, u16, f32 } = state.cubePending;
       gl.bindTexture(gl.TEXTURE_2D, state.boxLevels[0].tex);
@@ -741,6 +756,16 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       }
       state.light = { direction: d.map(Number), rgb_linear: light.rgb_linear, solid_angle_sr: light.solid_angle_sr };
       state.lightVersion += 1;
+      // the frame's clipped lights, reinstated in the cube by cube_band (issue #12): boxes in the
+      // pixels of the frame the server measured, gains ≥ 1
+      const clipped = Array.isArray(light.clipped) ? light.clipped.filter((l) => Array.isArray(l.box_px)
+        && l.box_px.length === 4 && l.box_px.every(Number.isFinite) && Number.isFinite(l.gain) && l.gain >= 1) : [];
+      const frameSize = Array.isArray(light.frame_size) ? light.frame_size : null;
+      if (JSON.stringify([clipped, frameSize]) !== JSON.stringify([state.clippedLights, state.clippedFrameSize])) {
+        state.clippedLights = clipped;
+        state.clippedFrameSize = frameSize;
+        state.clippedDirty = true;  // a still frame's cube is built again with them
+      }
     },
 
     async setLayers(sc) {
