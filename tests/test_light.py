@@ -191,3 +191,45 @@ class TestSceneReferredFrame:
         assert light.scene_referred_frame(linear) is linear
         assert light.scene_referred_frame(frame, recover=False) is frame
         assert light.scene_referred_frame(frame).max() > 1
+
+
+class TestViewerUploads:
+    """The viewer's environment uploads (web/layers.environment_from_bytes): an exposure bracket the
+    page captured, and an HDR webcam frame, both scene-referred."""
+
+    def test_bracket_posted_as_json_is_merged_into_a_scene_referred_environment(self):
+        import base64
+        import json
+
+        import cv2
+
+        from inkproof.web.layers import environment_from_bytes
+
+        radiance = _blob(8.0, 80.0)
+        times = [2.0 ** -8, 2.0 ** -4, 1.0]
+        frames = [vw.capture(radiance, t, seed=k, jpeg_quality=None) for k, t in enumerate(times)]
+        b64 = [base64.b64encode(cv2.imencode(".png", f)[1].tobytes()).decode() for f in frames]
+        body = json.dumps({"frames": b64, "exposure_times": times, "reference": 2}).encode()
+        env = environment_from_bytes(body, face_size=32, name="bracket.json")
+        single = environment_from_frame(frames[2], face_size=32)
+        assert "exposure bracket of 3 frames" in env.source
+        assert env.light.rgb_linear.max() > 5 * single.light.rgb_linear.max()
+
+    @pytest.mark.parametrize("body", [b"{", b'{"frames": [], "exposure_times": []}',
+                                      b'{"frames": ["@@", "@@"], "exposure_times": [1, 2]}'])
+    def test_bad_bracket_upload_is_an_input_error(self, body):
+        from inkproof.web.layers import environment_from_bytes
+
+        with pytest.raises(InputError):
+            environment_from_bytes(body, face_size=32, name="bracket.json")
+
+    def test_hdr_upload_that_is_not_two_to_one_is_a_scene_referred_frame(self, tmp_path):
+        import cv2
+
+        from inkproof.web.layers import environment_from_bytes
+
+        linear_bgr = _blob(8.0, 80.0)  # 160 × 120, 4:3, radiance up to 80
+        path = tmp_path / "frame.hdr"
+        assert cv2.imwrite(str(path), linear_bgr)
+        env = environment_from_bytes(path.read_bytes(), face_size=32, name="frame.hdr")
+        assert "webcam frame 160x120" in env.source and env.levels[0].max() > 10

@@ -267,3 +267,17 @@ def test_canvas_shows_the_page_at_its_physical_size(no_webcam_report, no_webcam_
     dpr = no_webcam_report["device_pixel_ratio"]
     np.testing.assert_allclose(no_webcam_report["canvas"], np.array(page_mm) * css_px_per_mm * dpr, atol=1.0)
     assert no_webcam_report["frames"] >= 20 and no_webcam_report["render_ms_p50"] >= 0
+
+
+# --- exposure bracketing (issue #12): a camera without manual exposure keeps the live light -----
+
+
+def test_bracket_switch_with_a_camera_without_manual_exposure_keeps_the_live_environment(
+        webcam_server, face_video_path):
+    """bracket=1 asks the camera for manual exposure (Image Capture constraints). Chromium's fake
+    camera (a .y4m file) offers none, so the page must say so and stay on the live webcam
+    environment, whose clipped lights the server recovers per frame (docs/model.md §6.5)."""
+    video, _ = face_video_path
+    report, _ = run_page(webcam_server, "bracket-fallback", video=video, bracket=1, frames=150)
+    assert report["camera"] == "on" and report["environment"] == "webcam"
+    assert report["notice"] == "This camera offers no manual exposure: the light is recovered from each frame"

@@ -402,7 +402,10 @@ def cube_f16(environment) -> np.ndarray:
 
 
 def sniff_environment(data: bytes) -> str:
-    """The kind of an uploaded environment file by its first bytes: "hdr", "exr", "png" or "jpeg"."""
+    """The kind of an uploaded environment file by its first bytes: "hdr", "exr", "png", "jpeg" or
+    "bracket" (the page's exposure bracket as JSON, :func:`environment_from_bracket`)."""
+    if data.lstrip()[:1] == b"{":
+        return "bracket"
     if data.startswith((b"#?RADIANCE", b"#?RGBE")):
         return "hdr"
     if data.startswith(b"\x76\x2f\x31\x01"):
@@ -411,7 +414,8 @@ def sniff_environment(data: bytes) -> str:
         return "png"
     if data.startswith(b"\xff\xd8\xff"):
         return "jpeg"
-    raise InputError("not an environment image: expected a Radiance .hdr, OpenEXR, PNG or JPEG file")
+    raise InputError("not an environment image: expected a Radiance .hdr, OpenEXR, PNG or JPEG file "
+                     "(or an exposure bracket)")
 
 
 def environment_from_bytes(data: bytes, *, face_size: int, name: str = "upload"):
@@ -420,10 +424,13 @@ def environment_from_bytes(data: bytes, *, face_size: int, name: str = "upload")
     ======== ===================================================================================
     Domain   Radiance .hdr (decoded by OpenCV from memory), OpenEXR (OpenImageIO's Python API has no
              in-memory reader: written to a private 0700 temporary folder, read, deleted at once),
-             PNG / JPEG (8-bit sRGB; decoded to linear); ``face_size`` a power of two
+             PNG / JPEG (8-bit sRGB; decoded to linear), an exposure bracket (JSON,
+             :func:`environment_from_bracket`); ``face_size`` a power of two
     Range    A 2:1 image: ``environment_from_equirect`` (linear radiance, normalised as every HDR
-             map); any other PNG / JPEG: ``environment_from_frame`` (a still webcam-like photo, the
-             paper's construction). ``source`` names the upload.
+             map); any other HDR: ``environment_from_frame`` of the linear frame (scene-referred);
+             any other PNG / JPEG: ``environment_from_frame`` of the frame with its clipped
+             lights reinstated (``light.recover_frame``; a still webcam-like photo, the paper's
+             construction). ``source`` names the upload.
     ======== ===================================================================================
     """
     import cv2
@@ -432,22 +439,81 @@ def environment_from_bytes(data: bytes, *, face_size: int, name: str = "upload")
 
     kind = sniff_environment(data)
     buf = np.frombuffer(data, np.uint8)
+    if kind == "bracket":
+        import json
+
+        try:
+            body = json.loads(data)
+        except (UnicodeDecodeError, ValueError):
+            raise InputError(f"{name}: an exposure bracket must be JSON") from None
+        if not isinstance(body, dict):
+            raise InputError(f"{name}: an exposure bracket must be a JSON object")
+        return environment_from_bracket(body, face_size=face_size)
     if kind == "hdr":
         _check_hdr_size(data, name)
         bgr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
         if bgr is None or bgr.ndim != 3 or bgr.dtype != np.float32:
             raise InputError(f"{name}: cannot decode this Radiance .hdr file")
-        env = envmod.environment_from_equirect(np.ascontiguousarray(bgr[..., ::-1]), face_size=face_size)
+        env = _hdr_environment(np.ascontiguousarray(bgr[..., ::-1]), face_size, name)
     elif kind == "exr":
-        env = envmod.environment_from_equirect(_read_exr_bytes(data, name), face_size=face_size)
+        env = _hdr_environment(_read_exr_bytes(data, name), face_size, name)
     else:
+        from inkproof.gloss.light import recover_frame
+
         frame = decode_frame(data, what=name)
         h, w = frame.shape[:2]
         if abs(w - 2 * h) <= envmod.EQUIRECT_ASPECT_SLACK_PX:
             env = envmod.environment_from_equirect(envmod.frame_to_rgb_linear(frame), face_size=face_size)
-        else:
-            env = envmod.environment_from_frame(frame, face_size=face_size)
+        else:  # a webcam-like photo: its clipped lights reinstated (docs/model.md §6.5)
+            env = envmod.environment_from_frame(recover_frame(frame), face_size=face_size)
     return dataclasses.replace(env, source=f"uploaded {name}: {env.source}")
+
+
+def _hdr_environment(rgb: np.ndarray, face_size: int, name: str):
+    """A decoded HDR upload: a 2:1 map is an equirect; any other shape a scene-referred webcam
+    frame (linear radiance, the paper's construction; docs/model.md §6.5)."""
+    from inkproof.gloss import environment as envmod
+
+    h, w = rgb.shape[:2]
+    if abs(w - 2 * h) <= envmod.EQUIRECT_ASPECT_SLACK_PX or rgb.ndim != 3 or rgb.shape[2] < 3:
+        return envmod.environment_from_equirect(rgb, face_size=face_size)
+    if not np.isfinite(rgb[..., :3]).all():
+        raise InputError(f"{name}: the HDR frame contains infinite or NaN values")
+    bgr = np.ascontiguousarray(np.maximum(rgb[..., 2::-1], 0), dtype=np.float32)
+    return envmod.environment_from_frame(bgr, face_size=face_size)
+
+
+def environment_from_bracket(body: dict, *, face_size: int):
+    """The environment of an exposure bracket the page captured (the Image Capture API's manual
+    exposure): ``body`` = {"frames": [base64 JPEG / PNG, …], "exposure_times": [s, …],
+    "reference": index of the auto-exposed frame}, merged by ``light.merge_bracket``
+    (cv2.createMergeDebevec) into a scene-referred frame, then the paper's construction."""
+    import base64
+    import binascii
+
+    from inkproof.gloss import environment as envmod
+    from inkproof.gloss.light import merge_bracket
+
+    frames_b64, times = body.get("frames"), body.get("exposure_times")
+    if not (isinstance(frames_b64, list) and isinstance(times, list) and 2 <= len(frames_b64) <= 8
+            and len(times) == len(frames_b64) and all(isinstance(f, str) for f in frames_b64)
+            and all(isinstance(t, (int, float)) and not isinstance(t, bool) for t in times)):
+        raise InputError("a bracket needs 'frames' (2–8 base64 images) and one number each in "
+                         "'exposure_times'")
+    reference = body.get("reference")
+    if reference is not None and not (isinstance(reference, int) and 0 <= reference < len(times)):
+        raise InputError(f"bracket 'reference' must index the frames, got {reference!r}")
+    frames = []
+    for k, text in enumerate(frames_b64):
+        try:
+            data = base64.b64decode(text.split(",", 1)[-1], validate=True)
+        except (binascii.Error, ValueError):
+            raise InputError(f"bracket frame {k} is not valid base64") from None
+        frames.append(decode_frame(data, what=f"bracket frame {k}"))
+    merged = merge_bracket(frames, times, reference=reference)
+    env = envmod.environment_from_frame(merged, face_size=face_size)
+    return dataclasses.replace(env, source=f"exposure bracket of {len(frames)} frames "
+                                           f"(times {', '.join(f'{t:.4g}' for t in times)} s): {env.source}")
 
 
 def _check_hdr_size(data: bytes, name: str) -> None:

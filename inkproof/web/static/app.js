@@ -10,7 +10,7 @@
 
 import { createRenderer } from './gl/renderer.js';
 import * as api from './api.js';
-import { FrameGrabber, FramePoster, everyVideoFrame, jpegBase64, openCamera } from './camera.js';
+import { FrameGrabber, FramePoster, captureBracket, everyVideoFrame, jpegBase64, openCamera } from './camera.js';
 import { dispatchPointerAt, steerWithPointer } from './pointer.js';
 import { ID1_WIDTH_MM, clearCalibration, saveCalibration, screenScale } from './screen.js';
 import { readSwitches } from './switches.js';
@@ -160,6 +160,22 @@ async function startViewing() {
     state.eyeSource = 'camera';
   }
   await setEnvironment('webcam');
+  if (sw.bracket) await bracketEnvironment(stream.getVideoTracks()[0], video);
+}
+
+/**
+ * bracket=1: one exposure bracket of the room (camera.js captureBracket), merged by the server
+ * into a scene-referred environment that replaces the live one ('uploaded'); a camera without
+ * manual exposure keeps the live environment with its clipped lights recovered per frame.
+ */
+async function bracketEnvironment(track, video) {
+  const bracket = track ? await captureBracket(track, state.grabber, video) : null;
+  if (!bracket) {
+    ui.showNotice('This camera offers no manual exposure: the light is recovered from each frame');
+    return;
+  }
+  const file = new File([JSON.stringify(bracket)], 'bracket.json', { type: 'application/json' });
+  await handlers.upload(file);
 }
 
 function startLoop() {

@@ -186,3 +186,56 @@ export function jpegBase64(source, quality = 0.92) {
   canvas.getContext('2d').drawImage(source, 0, 0, width, height);
   return canvas.toDataURL('image/jpeg', quality).split(',', 2)[1];
 }
+
+/** The bracket's stops: the camera's own exposure, then 4 and 8 stops shorter (io/camera.py's). */
+export const BRACKET_STOPS = [0, -4, -8];
+/** Video frames let pass after each exposure change before one is kept (the sensor lags). */
+export const BRACKET_SETTLE_FRAMES = 4;
+
+/**
+ * An exposure bracket through the Image Capture / MediaStream constraints (W3C mediacapture-image:
+ * exposureMode "manual", exposureTime in 100 µs units): frames at the camera's exposure × 2^stop,
+ * then back to exposureMode "continuous". Resolves to {frames: [base64 PNG], exposure_times:
+ * [relative], reference} for POST /api/environment (web/layers.environment_from_bracket, merged by
+ * OpenCV's Debevec merge), or null when the camera does not offer manual exposure time or ignores
+ * it (the frames do not brighten with it): the page then keeps the single-frame light recovery.
+ */
+export async function captureBracket(track, grabber, video, stops = BRACKET_STOPS) {
+  const caps = typeof track.getCapabilities === 'function' ? track.getCapabilities() : {};
+  if (!(caps.exposureMode?.includes?.('manual') && caps.exposureTime)) return null;
+  const base = track.getSettings().exposureTime;
+  const { min, max } = caps.exposureTime;
+  if (!(Number.isFinite(base) && base > 0)) return null;
+  const frames = [];
+  const times = [];
+  const means = [];
+  const settle = () => new Promise((resolve) => {
+    let left = BRACKET_SETTLE_FRAMES;
+    const stop = everyVideoFrame(video, () => {
+      left -= 1;
+      if (left <= 0) { stop(); resolve(); }
+    });
+  });
+  try {
+    for (const s of stops) {
+      const t = Math.min(Math.max(base * 2 ** s, min), max);
+      await track.applyConstraints({ advanced: [{ exposureMode: 'manual', exposureTime: t }] });
+      await settle();
+      if (!grabber.grab()) return null;
+      const { width, height } = grabber.canvas;
+      const pixels = grabber.context.getImageData(0, 0, width, height).data;
+      let sum = 0;
+      for (let i = 0; i < pixels.length; i += 4) sum += pixels[i] + pixels[i + 1] + pixels[i + 2];
+      means.push(sum / pixels.length);
+      frames.push(grabber.canvas.toDataURL('image/png').split(',', 2)[1]);
+      times.push(t / base);
+    }
+  } finally {
+    await track.applyConstraints({ advanced: [{ exposureMode: 'continuous' }] }).catch(() => {});
+  }
+  const order = times.map((t, k) => k).sort((a, b) => times[a] - times[b]);
+  for (let k = 1; k < order.length; k++) {
+    if (!(means[order[k]] > means[order[k - 1]])) return null;  // the camera ignored the setting
+  }
+  return { frames, exposure_times: times, reference: times.indexOf(Math.max(...times)) };
+}

@@ -14,6 +14,8 @@ function numbers(text, count, what) {
 /**
  * The switches in `search` (location.search):
  *   freeze=1        environment from /api/frame-image (the server's --frame), no camera
+ *   bracket=1       after the camera opens, one exposure bracket (Image Capture manual exposure)
+ *                   merged by the server into the environment (cameras without it: a notice)
  *   eye=x,y,z       fixed eye in mm (screen frame), no head tracking, no pointer steering
  *   scale=1         canvas = one pixel per layer texel
  *   canvas=WxH      canvas forced to W×H device pixels
@@ -30,6 +32,7 @@ export function readSwitches(search) {
   const q = new URLSearchParams(search);
   const sw = {
     freeze: q.get('freeze') === '1',
+    bracket: q.get('bracket') === '1',
     eye: null,
     scale: q.get('scale') === '1',
     canvas: null,
