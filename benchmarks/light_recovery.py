@@ -180,7 +180,7 @@ def _chart(rows, gains, path: Path) -> None:
         ax.scatter(x + (i - 1) * 0.27, [r[f"{case}_p95"] for r in rows], color=colour, marker="_", s=120)
     for case, (mean, p95) in TARGETS.items():
         ax.axhline(mean, ls="--", lw=0.8, color="#d08c00" if case == "recover" else "#2060c0")
-    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_xticks(x, [label.replace("_", " ") for label in labels], fontsize=7)
     ax.set_ylabel("ΔE00 vs unclipped frame (bar: mean, tick: p95)")
     ax.set_yscale("symlog", linthresh=1)
     ax.legend(fontsize=8)

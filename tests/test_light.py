@@ -233,3 +233,15 @@ class TestViewerUploads:
         assert cv2.imwrite(str(path), linear_bgr)
         env = environment_from_bytes(path.read_bytes(), face_size=32, name="frame.hdr")
         assert "webcam frame 160x120" in env.source and env.levels[0].max() > 10
+
+
+def test_viewer_refuses_a_linear_still_frame_with_one_line_naming_it(tmp_path, examples_dir):
+    import cv2
+
+    from inkproof.web.server import ViewServer
+
+    path = tmp_path / "frame.hdr"
+    assert cv2.imwrite(str(path), _blob(8.0, 80.0))
+    with pytest.raises(InputError, match="8-bit image") as info:
+        ViewServer.for_job(examples_dir / "card.tif", {}, frame_path=path, webcam=False)
+    assert "frame.hdr" in str(info.value) and "\n" not in str(info.value)

@@ -232,6 +232,9 @@ class ViewServer:
         if frame_path is not None:
             from inkproof.io.camera import load_frame
             frame = load_frame(str(frame_path))
+            if frame.dtype != np.uint8:  # the page's frame texture is 8-bit sRGB
+                raise InputError("the viewer's still frame must be an 8-bit image; open a linear "
+                                 ".exr / .hdr frame with the page's HDR file… button", frame_path)
         return cls(job, opts, frame=frame, webcam=webcam, out_dir=out_dir, port=port, static_dir=static_dir,
                    verbose=verbose, normals=normals)
 
