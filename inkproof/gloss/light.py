@@ -7,12 +7,14 @@ grey and everything more than ~2.5 stops above it (lamps, windows, softboxes) is
 separate light at the brightest block for this reason. Two ways back to scene-referred radiance:
 
 * :func:`merge_bracket` — several frames at known exposure times merged into one radiance map
-  by OpenCV's Debevec & Malik 1997 calibration and merge (``cv2.createCalibrateDebevec``,
-  ``cv2.createMergeDebevec``), scaled so that the reference frame's well-exposed pixels keep
-  their sRGB-decoded values (the environment's scale stays "the webcam frame's").
-* :func:`estimate_clipped_light` + :func:`recover_frame` — one 8-bit frame: the dominant clipped
-  region is reinstated as an area light: its pixels are multiplied by a gain estimated from the
-  region's size and the falloff of the frame around it (the estimator below).
+  by OpenCV's Debevec & Malik 1997 merge (``cv2.createMergeDebevec``; the response sRGB, or
+  calibrated with ``cv2.createCalibrateDebevec``), scaled so that the reference frame's
+  well-exposed pixels keep their sRGB-decoded values (the environment's scale stays "the webcam
+  frame's").
+* :func:`estimate_clipped_lights` + :func:`recover_frame` — one 8-bit frame: its clipped regions
+  (the dominant one first, at most ``MAX_LIGHTS``) are reinstated as area lights: their pixels are
+  multiplied by a gain estimated from the region's size and the falloff of the frame around it
+  (the estimator below).
 
 Both return float32 linear BGR frames, which ``environment.environment_from_frame`` accepts like
 an 8-bit one; the brightest block then is the reinstated light, and the split sum (which counts
@@ -25,9 +27,10 @@ The single-frame estimator (lengths in frame pixels, values linear sRGB-decoded)
    two clipped channels still says what colour it is and is at most a little over the clip (a
    blue sky, a lit curtain); only a pixel clipped in all three has lost its radiance. Soft, so
    that noise and JPEG ringing around code 255 change the result continuously.
-2. **The light**: the light-grid block with the most fully clipped weight (the paper's brightest
-   block, on what clipped), and the connected region of w > ½ that overlaps it most; its box,
-   grown by ``RING_PX``, is the light's area.
+2. **The lights**: the connected regions of w > ½. The first is the one overlapping most the
+   light-grid block with the most fully clipped weight (the paper's brightest block, on what
+   clipped), then the largest others, at most ``MAX_LIGHTS``, none under ``MIN_LIGHT_PX``. Each
+   light's box, the region's bounding box grown by ``RING_PX``, is where its gain applies.
 3. **Falloff**: the mean log2 of the brightest channel in the 1-px rings 1 … ``RING_PX`` outside
    the region (distance transform), fitted by a line: s stops lost per pixel outwards (0 if flat
    or rising). A bulb's glow falls steeply (measured 0.31 stop/px), a softbox's rim less (0.07),
@@ -35,8 +38,9 @@ The single-frame estimator (lengths in frame pixels, values linear sRGB-decoded)
 4. **Radiance**: the falloff continued inwards: a clipped pixel at distance d from the region's
    edge is taken to be 2^min(s·d, MAX_STOPS) over the clip; the region's gain g is the mean of
    that over its pixels (its size enters through d). The recovered frame is the decode times
-   1 + (g − 1)·w inside the box (:func:`recover_frame`, pointwise given g and the box, so the
-   viewer's shader does the same with two uniforms).
+   1 + (g − 1)·w inside the box, the first box that holds the pixel (:func:`light_gain`,
+   pointwise given the boxes and gains, so the viewer's cube_band.frag does the same from
+   uniforms).
 
 The frame's exposure enters as the clip level itself: mean-metered auto-exposure puts the clip
 about 2.5 stops over the room's mean, and the estimate is relative to it (like every radiance of
