@@ -33,28 +33,29 @@ uniform int uM;             // strip columns on a side face, m
 uniform int uB;             // frame strip width b, pixels
 // The frame's clipped lights, reinstated (inkproof/gloss/light.py, light_gain / recover_frame;
 // docs/model.md "Light model"): a pixel in box k (the first that holds it) is multiplied by
-// 1 + w·(gain_k − 1), w = smoothstep(CLIP_START, CLIP_FULL, its smallest channel). The boxes and
-// gains come from the server per camera frame (/api/frame's light.clipped).
+// 1 + w·(gain_k·rgb_k − 1) per channel, w = smoothstep(CLIP_START, CLIP_FULL, its smallest
+// channel). Boxes, gains and colours come from the server per camera frame (light.clipped).
 const int MAX_LIGHTS = 4;   // light.MAX_LIGHTS
 const float CLIP_START = 0.85;  // light.CLIP_START (linear)
 const float CLIP_FULL = 0.95;   // light.CLIP_FULL
 uniform int uLightCount;
 uniform ivec4 uLightBox[MAX_LIGHTS];  // x0, y0, x1, y1 frame pixels, x1 / y1 exclusive
 uniform float uLightGain[MAX_LIGHTS];
+uniform vec3 uLightRgb[MAX_LIGHTS];   // the light's colour, largest channel 1
 
 out vec4 fragColor;
 
-// light.light_gain: the gain of frame pixel p of linear colour rgb.
-float lightGain(ivec2 p, vec3 rgb) {
+// light.light_gain: the per-channel gain of frame pixel p of linear colour rgb.
+vec3 lightGain(ivec2 p, vec3 rgb) {
     for (int k = 0; k < MAX_LIGHTS; ++k) {
         if (k >= uLightCount) break;
         ivec4 b = uLightBox[k];
         if (p.x >= b.x && p.x < b.z && p.y >= b.y && p.y < b.w) {
             float w = smoothstep(CLIP_START, CLIP_FULL, min(rgb.r, min(rgb.g, rgb.b)));
-            return 1.0 + w * (uLightGain[k] - 1.0);
+            return 1.0 + w * (uLightGain[k] * uLightRgb[k] - 1.0);
         }
     }
-    return 1.0;
+    return vec3(1.0);
 }
 
 // Whether the frame pixels [xlo, xhi] × [ylo, yhi] meet a light's box.

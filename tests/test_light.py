@@ -245,3 +245,15 @@ def test_viewer_refuses_a_linear_still_frame_with_one_line_naming_it(tmp_path, e
     with pytest.raises(InputError, match="8-bit image") as info:
         ViewServer.for_job(examples_dir / "card.tif", {}, frame_path=path, webcam=False)
     assert "frame.hdr" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_coloured_lamp_is_reinstated_in_the_colour_of_its_unclipped_surround():
+    """A fully clipped pixel is white whatever the lamp's colour; the reinstated light takes the
+    colour of the ring around it that clipped in no channel (a bluish lamp stays bluish)."""
+    rgb = np.array([0.80, 0.90, 1.00], np.float32)
+    frame = vw.capture((_blob(8.0, 80.0) * rgb).astype(np.float32), 1.0)  # RGB radiance in
+    (lamp,) = light.estimate_clipped_lights(frame)
+    np.testing.assert_allclose(lamp.rgb, rgb, atol=0.05)
+    recovered = light.recover_frame(frame, [lamp])  # BGR
+    peak = recovered[np.unravel_index(np.argmax(recovered[..., 0]), recovered.shape[:2])][::-1]
+    np.testing.assert_allclose(peak / peak.max(), rgb, atol=0.05)

@@ -37,8 +37,10 @@ The single-frame estimator (lengths in frame pixels, values linear sRGB-decoded)
    a white wall's surround hardly at all.
 4. **Radiance**: the falloff continued inwards: a clipped pixel at distance d from the region's
    edge is taken to be 2^min(s·d, MAX_STOPS) over the clip; the region's gain g is the mean of
-   that over its pixels (its size enters through d). The recovered frame is the decode times
-   1 + (g − 1)·w inside the box, the first box that holds the pixel (:func:`light_gain`,
+   that over its pixels (its size enters through d). Its colour c (largest channel 1) is the mean
+   of the ring pixels that clipped in no channel (a fully clipped pixel is white, whatever the
+   lamp's colour). The recovered frame is the decode times 1 + w·(g·c − 1) per channel inside the
+   box, the first box that holds the pixel (:func:`light_gain`,
    pointwise given the boxes and gains, so the viewer's cube_band.frag does the same from
    uniforms).
 
@@ -82,13 +84,16 @@ class ClippedLight:
     ``box_px``: (x0, y0, x1, y1) where its gain applies, frame pixels (x1, y1 exclusive): the
     region's bounding box grown by ``RING_PX``; ``gain``: factor ≥ 1 on the fully clipped
     weight there; ``falloff_stops_per_px``: the fitted falloff s outside the region (0: flat or
-    rising); ``area_px``: its fully clipped pixels.
+    rising); ``area_px``: its fully clipped pixels; ``rgb``: the light's colour, linear RGB
+    with its largest channel 1, from the unclipped pixels of the rings around it ((1, 1, 1)
+    when there are none).
     """
 
     box_px: tuple[int, int, int, int]
     gain: float
     falloff_stops_per_px: float
     area_px: int
+    rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     @property
     def stops(self) -> float:
@@ -175,26 +180,36 @@ def _clipped_region_light(linear: np.ndarray, labels: np.ndarray, stat, k: int) 
         means = sums[have] / counts[have]
         slope = max(-float(np.polyfit(d, means, 1)[0]), 0.0)  # stops lost per px outwards
     stops = np.minimum(slope * d_in[component > 0], MAX_STOPS)
-    return ClippedLight(box, float(np.mean(np.exp2(stops))), slope, int(component.sum()))
+    # its colour: the rings' pixels that clipped in no channel (a clipped pixel is white)
+    region = linear[box[1]:box[3], box[0]:box[2]]
+    seen = (ring >= 1) & (ring <= RING_PX) & (region.max(axis=2) < CLIP_START)
+    rgb = (1.0, 1.0, 1.0)
+    if seen.sum() >= MIN_LIGHT_PX:
+        total = region[seen].sum(axis=0, dtype=np.float64)[::-1]  # B, G, R -> R, G, B
+        if total.max() > 0:
+            rgb = tuple(float(v) for v in total / total.max())
+    return ClippedLight(box, float(np.mean(np.exp2(stops))), slope, int(component.sum()), rgb)
 
 
 def light_gain(x_px, y_px, full_weight, lights) -> np.ndarray:
-    """Per-pixel gain of the reinstated lights: 1 + w · (gain − 1) of the first light whose box
-    holds the pixel, 1 outside every box (module docstring, step 4).
+    """Per-pixel, per-channel gain of the reinstated lights: 1 + w · (gain · rgb − 1) of the first
+    light whose box holds the pixel, 1 outside every box (module docstring, step 4).
 
     Domain: integer pixel coordinates ``x_px``, ``y_px`` and the fully clipped weight
     ``full_weight`` (broadcast together); ``lights`` as :func:`estimate_clipped_lights` returns
-    them. Range: float32 ≥ 1. Pointwise given the lights, so the viewer's cube_band.frag
-    evaluates the same rule from uniforms.
+    them. Range: (..., 3) float32, channels R, G, B. Pointwise given the lights, so the viewer's
+    cube_band.frag evaluates the same rule from uniforms.
     """
     x, y = np.asarray(x_px), np.asarray(y_px)
     w = np.asarray(full_weight, np.float32)
-    gain = np.ones(np.broadcast(x, y, w).shape, np.float32)
-    taken = np.zeros(gain.shape, bool)
+    shape = np.broadcast(x, y, w).shape
+    gain = np.ones(shape + (3,), np.float32)
+    taken = np.zeros(shape, bool)
     for light in lights:
         x0, y0, x1, y1 = light.box_px
         here = (x >= x0) & (x < x1) & (y >= y0) & (y < y1) & ~taken
-        gain = np.where(here, 1 + w * np.float32(light.gain - 1), gain)
+        target = np.float32(light.gain) * np.asarray(light.rgb, np.float32)
+        gain = np.where(here[..., None], 1 + w[..., None] * (target - 1), gain)
         taken |= here
     return gain
 
@@ -205,7 +220,8 @@ def recover_frame(frame_bgr: np.ndarray, lights=None) -> np.ndarray:
     Domain: ``frame_bgr`` H×W×3 uint8 sRGB BGR; ``lights`` from :func:`estimate_clipped_lights`
     (of this frame, or steadied over a stream), None: estimated here. Range: H×W×3 float32
     linear BGR ≥ 0: the sRGB decode times :func:`light_gain` (1 outside the lights' boxes; w
-    the clipped weight of the pixel's smallest channel).
+    the clipped weight of the pixel's smallest channel): a fully clipped pixel becomes the
+    light's colour at its gain).
     """
     linear = _linear_bgr_u8(frame_bgr)
     lights = estimate_clipped_lights(frame_bgr) if lights is None else tuple(lights)
@@ -218,7 +234,7 @@ def recover_frame(frame_bgr: np.ndarray, lights=None) -> np.ndarray:
     y1 = max(light.box_px[3] for light in lights)
     region = out[y0:y1, x0:x1]
     ys, xs = np.mgrid[y0:y1, x0:x1]
-    region *= light_gain(xs, ys, clipped_weight(region.min(axis=2)), lights)[..., None]
+    region *= light_gain(xs, ys, clipped_weight(region.min(axis=2)), lights)[..., ::-1]
     return out
 
 
@@ -226,7 +242,8 @@ def clipped_lights_json(lights, frame_size) -> dict:
     """The lights as the viewer's uniforms take them (cube_band.frag): ``clipped``, at most
     ``MAX_LIGHTS`` of {``box_px`` [x0, y0, x1, y1], ``gain``} (the first box holding a pixel
     wins), and ``frame_size`` [W, H], the frame whose pixels the boxes count."""
-    return {"clipped": [{"box_px": [int(v) for v in light.box_px], "gain": float(light.gain)}
+    return {"clipped": [{"box_px": [int(v) for v in light.box_px], "gain": float(light.gain),
+                         "rgb": [float(v) for v in light.rgb]}
                         for light in tuple(lights)[:MAX_LIGHTS]],
             "frame_size": [int(v) for v in frame_size]}
 

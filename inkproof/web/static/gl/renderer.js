@@ -472,14 +472,17 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       const sy = state.clippedFrameSize ? H / state.clippedFrameSize[1] : 1;
       const boxes = new Int32Array(16);
       const gains = new Float32Array(4);
+      const colours = new Float32Array(12).fill(1);
       lights.forEach((l, k) => {
         const [x0, y0, x1, y1] = l.box_px;
         boxes.set([Math.round(x0 * sx), Math.round(y0 * sy), Math.round(x1 * sx), Math.round(y1 * sy)], 4 * k);
         gains[k] = l.gain;
+        if (Array.isArray(l.rgb) && l.rgb.length === 3 && l.rgb.every(Number.isFinite)) colours.set(l.rgb, 3 * k);
       });
       gl.uniform1i(u.uLightCount, lights.length);
       gl.uniform4iv(u.uLightBox, boxes);
       gl.uniform1fv(u.uLightGain, gains);
+      gl.uniform3fv(u.uLightRgb, colours);
     });
     pass('cube_faces', state.boxLevels[0], [0, 0, n, 6 * n], [['uBand', state.band]], (u) => {
       gl.uniform1i(u.uN, n);
