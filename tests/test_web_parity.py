@@ -125,7 +125,7 @@ def python_pixels(srv: ViewServer, frame_png: Path, eye) -> np.ndarray:
     # the frame's clipped lights reinstated, as `inkproof proof --webcam FRAME` does (issue #12);
     # the page gets them from /api/frame?still=1 and cube_band.frag applies them. They matter
     # here: from EYE_CENTRE the gold with and without them differs by ΔE00 9.0 mean (measured),
-    # ten times the parity budget, so the centre-eye comparison pins the GPU's recovery too
+    # nine times the parity budget, so the centre-eye comparison pins the GPU's recovery too
     environment = environment_from_frame(recover_frame(cv2.imread(str(frame_png))),
                                          face_size=srv.scene()["face_size"])
     return quantize(render.finish(srv.static, render.render_view(srv.static, environment, eye)), 8)
