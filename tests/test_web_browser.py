@@ -387,3 +387,17 @@ def test_another_local_page_gets_no_token_and_its_no_cors_posts_change_nothing(c
         other.shutdown()
         other.server_close()
         viewer.stop()
+
+
+# --- exposure bracketing (issue #12): a camera without manual exposure keeps the live light -----
+
+
+def test_bracket_switch_with_a_camera_without_manual_exposure_keeps_the_live_environment(
+        webcam_server, face_video_path):
+    """bracket=1 asks the camera for manual exposure (Image Capture constraints). Chromium's fake
+    camera (a .y4m file) offers none, so the page must say so and stay on the live webcam
+    environment, whose clipped lights the server recovers per frame (docs/model.md §6.5)."""
+    video, _ = face_video_path
+    report, _ = run_page(webcam_server, "bracket-fallback", video=video, bracket=1, frames=150)
+    assert report["camera"] == "on" and report["environment"] == "webcam"
+    assert report["notice"] == "This camera offers no manual exposure: the light is recovered from each frame"
