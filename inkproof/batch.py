@@ -1,16 +1,31 @@
-"""``inkproof batch``: proofs for many jobs, each file isolated, outputs atomic and up to date.
+"""``inkproof batch``: proofs for many jobs, each file isolated, outputs verified and up to date.
 
-Work is one file per task in a pool of worker processes. ``--jobs N`` is how many cores the batch
-may use (default: all), as ``make -j``: N single-threaded workers, or, when there are fewer files
-than N, one worker per file with the spare cores as its kernels' threads (``threads_per_worker``),
-so ``--jobs 1`` keeps to one core and a lone B1 sheet still uses every core.
-A file that raises becomes an error row with its one-line reason; a file that crashes its worker
-(a segfault in a backend) breaks the pool, so the pool is rebuilt and every file that was in flight
-is retried alone: the one that breaks it again is the crasher and becomes an error row. The rest
-carry on. A proof whose output already records the same batch key (input path, size and mtime,
-render options and the files they name, ink library, inkproof version) is skipped unless
-``--force``. ``--webcam INDEX`` is one frame for the whole batch, grabbed before the workers start
-(``commands.batch``), not a camera opened by every worker for every page.
+Work is one file per task on worker processes the batch runs itself (``_Scheduler``). ``--jobs N``
+is how many cores the batch may use (default: all), as ``make -j``: N single-threaded workers, or,
+when there are fewer files than N, one worker per file with the spare cores as its kernels'
+threads (``threads_per_worker``), so ``--jobs 1`` keeps to one core and a lone B1 sheet still uses
+every core.
+
+No job is lost to another's failure:
+- any exception while proofing a file (a damaged job, a bug in a stage, out of memory) is that
+  file's (or page's) error row with a one-line reason; only a bug in the batch itself stops it
+  (exit 70, with the summary of what finished written);
+- a worker that dies (a segfault in a backend, the OOM killer, kill -9) costs only the file it
+  was on: the death is an event in batch.json, the file is retried once at the end, alone, and
+  killed again it is an error row naming the signal;
+- SIGINT (Ctrl-C reaches the workers too: they ignore it) and SIGTERM stop the queue at once: the
+  workers are ended, the files not done are "cancelled" rows, batch.json/csv are written, the exit
+  status is 130/143.
+No output is trusted unread: a page is written into a per-batch staging folder inside the output
+folder, read back (every scanline decodes, it records its batch key) and only then renamed into
+place; the row records its size and SHA-256. The staging folder (and every encoder temp file in
+it) is removed however the batch ends. A proof is up to date when it records the same batch key
+(input path, size and mtime, render options and the files they name, ink library, inkproof
+version) and has the size and hash the last batch.json recorded (or, with no record, decodes),
+unless ``--force``. Before any job: an output that is an input is a usage error, and the output
+folder is created and proved writable. ``--webcam INDEX`` is one frame for the whole batch,
+grabbed before the workers start (``commands.batch``), not a camera opened by every worker for
+every page.
 """
 
 from __future__ import annotations
@@ -23,15 +38,28 @@ import io
 import json
 import multiprocessing
 import os
+import re
+import shutil
+import signal
+import struct
+import tempfile
+import threading
 import time
+import zlib
+from collections import deque
 from dataclasses import asdict, dataclass, field
+from multiprocessing.connection import wait as mp_wait
 from pathlib import Path
 
 from inkproof import __version__
-from inkproof.errors import InkproofError, InputError
+from inkproof.cli import ExitStatus
+from inkproof.errors import InkproofError, InputError, OutputError
 
 JOB_SUFFIXES = (".tif", ".tiff", ".pdf")
-SUMMARY_FIELDS = ("file", "page", "status", "error", "inks", "time_s", "output")
+SUMMARY_FIELDS = ("file", "page", "status", "error", "inks", "time_s", "output", "bytes", "sha256")
+#: ok: proofed and verified; skipped: up to date; error: see the row's error; cancelled: not done
+#: (the batch was stopped).
+STATUSES = ("ok", "skipped", "error", "cancelled")
 
 
 @dataclass
@@ -40,11 +68,13 @@ class Row:
 
     file: str
     page: int | None
-    status: str                  # "ok" | "skipped" | "error"
+    status: str                  # one of STATUSES
     error: str = ""
     inks: list[str] = field(default_factory=list)
     time_s: float = 0.0
     output: str = ""
+    bytes: int | None = None     # the output's size and SHA-256, as verified (ok, skipped)
+    sha256: str = ""
 
 
 def expand_inputs(inputs: list[str]) -> list[Path]:
@@ -97,47 +127,189 @@ def _output_name(path: Path, page: int | None, n_pages: int, suffix: str) -> str
     return f"{path.stem}{'' if page is None or n_pages == 1 else f'-p{page}'}{suffix}"
 
 
-def _up_to_date(target: Path, key: str) -> bool:
-    from inkproof.output import read_settings
-    if not target.exists():
-        return False
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _error_text(path: str, e: BaseException) -> str:
+    """The one-line reason of a file's error row. An InkproofError says it (naming the file); any
+    other exception is a bug in a stage, reported as such with its type, never a traceback."""
+    if isinstance(e, InkproofError):
+        text = str(e)
+    elif isinstance(e, MemoryError):
+        text = "out of memory (the job is too large for this machine at this resolution)"
+    else:
+        text = f"unexpected {type(e).__name__}: {e} (a bug in inkproof: please report it)"
+    text = _one_line(text)
+    return text if path in text else f"{path}: {text}"
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+#: Rows a TIFF output is decoded in, to verify it (bounded memory for any sheet).
+VERIFY_BAND_ROWS = 512
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _check_png(path: Path) -> None:
+    """Walk a PNG's chunks (PNG spec, ISO/IEC 15948 §5): every chunk's CRC holds, the IDAT zlib
+    stream inflates to its end and to exactly the IHDR's rows (non-interlaced: height × (1 +
+    width × channels × depth/8) bytes), an IEND closes it. Inflated 4 MB at a time; raises
+    ValueError. Done here rather than by libpng, which prints its errors on stderr."""
+    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+    inflate, inflated, expected = zlib.decompressobj(), 0, None
+    with open(path, "rb") as f:
+        if f.read(8) != PNG_SIGNATURE:
+            raise ValueError("not a PNG")
+        while True:
+            head = f.read(8)
+            if len(head) < 8:
+                raise ValueError("the file ends before its IEND chunk")
+            length, kind = struct.unpack(">I4s", head)
+            data, crc = f.read(length), f.read(4)
+            if len(data) < length or len(crc) < 4:
+                raise ValueError(f"the file ends inside a {kind.decode('latin-1')} chunk")
+            if zlib.crc32(kind + data) != int.from_bytes(crc, "big"):
+                raise ValueError(f"a {kind.decode('latin-1')} chunk fails its CRC")
+            if kind == b"IHDR":
+                w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", data)
+                if not interlace and colour in channels:
+                    expected = h * (1 + (w * channels[colour] * depth + 7) // 8)
+            elif kind == b"IDAT":
+                while data:
+                    inflated += len(inflate.decompress(data, 1 << 22))
+                    data = inflate.unconsumed_tail
+            elif kind == b"IEND":
+                break
+    if not inflate.eof:
+        raise ValueError("its image data ends early")
+    if expected is not None and inflated != expected:
+        raise ValueError(f"its image data is {inflated} bytes, the header says {expected}")
+
+
+def _check_decodes(path: Path) -> None:
+    """Every scanline of a (TIFF) output decodes, read band by band; raises ValueError."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise ValueError(_one_line(oiio.geterror()) or "cannot open it")
     try:
-        return read_settings(target).get("batch_key") == key
+        spec = inp.spec()
+        for y in range(spec.y, spec.y + spec.height, VERIFY_BAND_ROWS):
+            band = inp.read_scanlines(0, 0, y, min(y + VERIFY_BAND_ROWS, spec.y + spec.height), 0, 0, spec.nchannels)
+            if band is None or inp.has_error:
+                raise ValueError(_one_line(inp.geterror()) or "cannot decode it")
+    finally:
+        inp.close()
+
+
+def verify_output(path: Path, key: str, *, name: Path | None = None) -> tuple[int, str]:
+    """Read a written proof back: not empty, its image data complete (a truncated or zero-filled
+    file is not — a full disk that the encoder did not report), and it records ``key``. Returns
+    its size in bytes and SHA-256; raises OutputError naming ``name`` (default ``path``)."""
+    from inkproof.output import read_settings
+
+    name = name or path
+    size = path.stat().st_size
+    if size == 0:
+        raise OutputError("the written proof is empty (0 bytes; disk full?)", name)
+    try:
+        with open(path, "rb") as f:
+            png = f.read(8) == PNG_SIGNATURE
+        (_check_png if png else _check_decodes)(path)
+    except (ValueError, struct.error, zlib.error) as e:
+        raise OutputError(f"the written proof is damaged ({_one_line(e)}; disk full?)", name) from None
+    try:
+        recorded = read_settings(path).get("batch_key")
+    except (InkproofError, OSError, ValueError) as e:
+        raise OutputError(f"the written proof has no readable settings ({_one_line(e)})", name) from None
+    if recorded != key:
+        raise OutputError("the written proof does not record this batch's key", name)
+    return size, file_sha256(path)
+
+
+def _up_to_date(target: Path, key: str, record: dict | None) -> tuple[int, str] | None:
+    """(bytes, sha256) of ``target`` if it is a complete proof of ``key``, else None. Complete: the
+    size and SHA-256 the last batch.json recorded for it, or, with no record, every scanline
+    decodes (``verify_output``). A truncated, empty or undecodable file is never up to date."""
+    from inkproof.output import read_settings
+
+    try:
+        if not target.is_file() or read_settings(target).get("batch_key") != key:
+            return None
+        if record is not None:
+            size = target.stat().st_size
+            if size != record.get("bytes"):
+                return None
+            digest = file_sha256(target)
+            return (size, digest) if digest == record.get("sha256") else None
+        return verify_output(target, key)
     except (InkproofError, OSError, ValueError):
-        return False
+        return None
 
 
-def proof_file(path: str, out_dir: str, opts: dict, suffix: str, force: bool, library_digest: str) -> list[dict]:
-    """Worker: every page of one job file → proofs in ``out_dir``; returns rows (as dicts)."""
+def proof_file(path: str, out_dir: str, staging: str, opts: dict, suffix: str, force: bool,
+               library_digest: str, records: dict | None = None, fault=None) -> list[dict]:
+    """Worker: every page of one job file → proofs in ``out_dir``; returns rows (as dicts). Never
+    raises: any exception is the row's one-line error (a page's, or the file's when it cannot be
+    opened). A page is written into ``staging`` (this worker's folder), read back
+    (``verify_output``) and only then renamed into ``out_dir``: a row is "ok" only for a verified
+    file. ``records``: output name → {bytes, sha256} from the last batch.json. ``fault(path)``: the
+    test hook (``FAULT_ENV``), called after a page is staged."""
     from inkproof import commands
 
-    p = Path(path)
+    p, out, stage = Path(path), Path(out_dir), Path(staging)
+    records = records or {}
     t0 = time.perf_counter()
-    key = batch_key(p, opts, library_digest)
     rows: list[dict] = []
     try:
+        key = batch_key(p, opts, library_digest)
         if p.suffix.lower() == ".pdf" or _is_pdf(p):
             from inkproof.io.pdf import pdf_page_count
             n = pdf_page_count(p)
             pages = list(range(1, n + 1))
         else:
             n, pages = 1, [None]
-        for page in pages:
-            t1 = time.perf_counter()
-            target = Path(out_dir) / _output_name(p, page, n, suffix)
-            if not force and _up_to_date(target, key):
-                rows.append(asdict(Row(path, page, "skipped", output=str(target))))
+    except Exception as e:  # noqa: BLE001 — every per-file failure is that file's row
+        return [asdict(Row(path, None, "error", error=_error_text(path, e), time_s=round(time.perf_counter() - t0, 3)))]
+    for page in pages:
+        t1 = time.perf_counter()
+        target = out / _output_name(p, page, n, suffix)
+        staged = stage / target.name
+        try:
+            done = _up_to_date(target, key, records.get(target.name)) if not force else None
+            if done is not None:
+                rows.append(asdict(Row(path, page, "skipped", output=str(target), bytes=done[0], sha256=done[1])))
                 continue
-            done = commands.proof_page(p, target, {**opts, "page": page or 1},
-                                       extra={"webcam": opts["webcam"], "env_option": opts["env"],
-                                              "batch_key": key, "page": page})
-            rows.append(asdict(Row(path, page, "ok", inks=list(done.names),
-                                   time_s=round(time.perf_counter() - t1, 3), output=str(target))))
-    except InkproofError as e:
-        rows.append(asdict(Row(path, None, "error", error=str(e), time_s=round(time.perf_counter() - t0, 3))))
-    except MemoryError:
-        rows.append(asdict(Row(path, None, "error", error=f"{path}: out of memory")))
+            proof = commands.proof_page(p, staged, {**opts, "page": page or 1},
+                                        extra={"webcam": opts["webcam"], "env_option": opts["env"],
+                                               "batch_key": key, "page": page})
+            if fault is not None:
+                fault(p)
+            size, digest = verify_output(staged, key, name=target)
+            os.replace(staged, target)
+            rows.append(asdict(Row(path, page, "ok", inks=list(proof.names), time_s=round(time.perf_counter() - t1, 3),
+                                   output=str(target), bytes=size, sha256=digest)))
+        except Exception as e:  # noqa: BLE001
+            rows.append(asdict(Row(path, page, "error", error=_error_text(path, e),
+                                   time_s=round(time.perf_counter() - t1, 3))))
+        finally:
+            _remove(staged)
     return rows
+
+
+def _remove(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
 
 
 def _is_pdf(p: Path) -> bool:
@@ -153,64 +325,424 @@ def threads_per_worker(jobs: int, workers: int) -> int:
     return max(1, jobs // max(1, workers))
 
 
+# --- the output folder ---------------------------------------------------------------------------
+
+#: Per-batch staging folders inside the output folder: ``.inkproof-batch-PID-XXXX/wN/`` holds the
+#: pages worker N is writing (and their encoders' temporary files). A worker's folder is removed
+#: when the worker dies, the whole staging folder when the batch ends however it ends, and a
+#: folder whose batch process is gone (kill -9 of the batch itself) by the next batch.
+STAGING_PREFIX = ".inkproof-batch-"
+SUMMARY_FILES = ("batch.json", "batch.csv")
+
+
+def prepare_output_folder(out: Path) -> Path:
+    """Create ``out`` (and its parents) and prove it writable by making this batch's staging
+    folder in it — before any job runs. Root ignores permission bits, so only a real write can
+    tell (a read-only mount, an immutable folder). Returns the staging folder; OutputError (one
+    line, exit 2) otherwise."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError("the output folder is a file", out) from None
+    except OSError as e:
+        raise OutputError(f"cannot create the output folder ({e.strerror or e})", out) from None
+    _sweep_stale_staging(out)
+    try:
+        return Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{os.getpid()}-", dir=out))
+    except OSError as e:
+        raise OutputError(f"the output folder is not writable ({e.strerror or e})", out) from None
+
+
+def _sweep_stale_staging(out: Path) -> None:
+    for d in out.glob(f"{STAGING_PREFIX}*"):
+        pid = d.name[len(STAGING_PREFIX):].split("-")[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def check_outputs_are_not_inputs(files: list[Path], out: Path, suffix: str) -> None:
+    """A usage error (before any work) if a proof or summary this batch writes into ``out`` is one
+    of its inputs (``batch DIR -o DIR --format tif``), by file identity: symlinks and hard links
+    count. A PDF's page proofs are NAME-pN.SUFFIX."""
+    if not out.is_dir():
+        return
+    ids = {}
+    for f in files:
+        try:
+            st = f.stat()
+        except OSError:
+            continue
+        ids[(st.st_dev, st.st_ino)] = f
+    if not ids:
+        return
+    candidates = [out / n for n in SUMMARY_FILES]
+    for f in files:
+        candidates.append(out / f"{f.stem}{suffix}")
+        if f.suffix.lower() == ".pdf" or _is_pdf(f):
+            candidates.extend(out.glob(f"{glob.escape(f.stem)}-p*{suffix}"))
+    for c in candidates:
+        try:
+            st = c.stat()
+        except OSError:
+            continue
+        job = ids.get((st.st_dev, st.st_ino))
+        if job is not None:
+            raise InputError(f"{job}: the batch would write its proof over this input (output {c}); "
+                             "choose another -o folder")
+
+
+def _previous_records(out: Path) -> dict[str, dict[str, dict]]:
+    """Output name → {bytes, sha256} of every complete proof the last batch.json in ``out`` lists,
+    grouped by the job stem it may belong to (``NAME.SUFFIX`` and ``NAME-pN.SUFFIX`` under NAME)."""
+    try:
+        rows = json.loads((out / "batch.json").read_text())["rows"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    grouped: dict[str, dict[str, dict]] = {}
+    for r in rows if isinstance(rows, list) else []:
+        if not isinstance(r, dict) or r.get("status") not in ("ok", "skipped") or not r.get("sha256"):
+            continue
+        name = Path(str(r.get("output", ""))).name
+        stem = Path(name).stem
+        record = {"bytes": r.get("bytes"), "sha256": r.get("sha256")}
+        grouped.setdefault(stem, {})[name] = record
+        paged = re.fullmatch(r"(.*)-p\d+", stem)
+        if paged:
+            grouped.setdefault(paged.group(1), {})[name] = record
+    return grouped
+
+
+# --- workers -------------------------------------------------------------------------------------
+
+#: Test hook: ``NAME=ACTION[,NAME=ACTION…]`` makes a worker, right after it staged a page of the
+#: job file NAME, ``kill`` itself (SIGKILL), ``raise`` a TypeError, ``stall`` until the batch ends
+#: it, or ``stall-once`` (stall on the first attempt only). How tests reproduce a crashing backend
+#: and a long proof deterministically; unset, nothing happens.
+FAULT_ENV = "INKPROOF_BATCH_FAULT"
+
+
+def _fault_hook(conn, attempt: int):
+    spec = os.environ.get(FAULT_ENV, "")
+    actions = dict(item.split("=", 1) for item in spec.split(",") if "=" in item)
+    if not actions:
+        return None
+
+    def fault(path: Path):
+        action = actions.get(path.name)
+        if action == "kill":
+            os.kill(os.getpid(), signal.SIGKILL)
+        elif action == "raise":
+            raise TypeError(f"fault injected by {FAULT_ENV}")
+        elif action == "stall" or (action == "stall-once" and attempt == 0):
+            while not conn.poll(0.5):  # until the batch ends this worker (or is gone)
+                pass
+            os._exit(1)
+
+    return fault
+
+
+def _worker_main(conn, threads: int) -> None:
+    """A batch worker: proof the files the batch sends (``proof_file`` arguments), one at a time,
+    send back each one's rows; None or a closed pipe ends it. Ctrl-C reaches the whole process
+    group: the worker ignores SIGINT (the batch decides what stops, and ends the workers itself);
+    SIGTERM ends it at once."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _init_worker(threads)
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        attempt = task.pop("attempt", 0)
+        rows = proof_file(**task, fault=_fault_hook(conn, attempt))
+        try:
+            conn.send(rows)
+        except OSError:
+            return
+
+
+def _signal_name(number: int) -> str:
+    try:
+        return signal.Signals(number).name
+    except ValueError:
+        return f"signal {number}"
+
+
+class _Worker:
+    """One worker process, its pipe, its staging folder and the file it is proofing (or None)."""
+
+    def __init__(self, ctx, threads: int, staging: Path, index: int):
+        self.staging = staging / f"w{index}"
+        self.staging.mkdir()
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child, threads), daemon=True,
+                                name=f"inkproof-batch-w{index}")
+        self.proc.start()
+        child.close()
+        self.file: str | None = None
+        self.attempt = 0
+
+    def stop(self, *, kill: bool) -> None:
+        """End the process (now if ``kill``: SIGTERM, then SIGKILL if it lingers) and remove its
+        staging folder."""
+        if self.proc.is_alive():
+            if kill:
+                self.proc.terminate()
+            else:
+                try:
+                    self.conn.send(None)
+                except OSError:
+                    pass
+            self.proc.join(5 if kill else 30)
+            if self.proc.is_alive():
+                self.proc.kill()
+                self.proc.join(5)
+        self.conn.close()
+        shutil.rmtree(self.staging, ignore_errors=True)
+
+
+class BatchStopped(InkproofError):
+    """The batch ended early, with the summary of what finished written: by SIGINT/SIGTERM
+    (exit 130/143) or by a bug in the batch itself (exit 70). ``rows``: the summary's rows."""
+
+    def __init__(self, message: str, exit_code: int, rows: list[Row]):
+        super().__init__(message)
+        self.exit_code = exit_code
+        self.rows = rows
+
+
+class _Stop(Exception):
+    """SIGINT/SIGTERM arrived: leave the scheduling loop."""
+
+
+class _Scheduler:
+    """Hands files to worker processes and collects their rows. A worker that dies (a crash in a
+    backend, the OOM killer, kill -9) costs only the file it was proofing: the kill is an event in
+    batch.json, its staging folder is removed, a new worker takes its place, and the file is retried
+    once at the end, alone with the whole core budget; killed again, it is an error row naming the
+    signal. SIGINT/SIGTERM stop the queue: the workers are ended, what was not done is "cancelled"."""
+
+    def __init__(self, ctx, out: Path, staging: Path, task_args: dict, records: dict, record, events: list):
+        self.ctx, self.out, self.staging = ctx, out, staging
+        self.task_args, self.records, self.record, self.events = task_args, records, record, events
+        self.workers: list[_Worker] = []
+        self.spawned = 0
+        self.signum: int | None = None
+
+    def on_signal(self, signum, _frame):
+        self.signum = signum
+
+    def run(self, files: list[str], jobs: int, threads: int | None) -> list[str]:
+        """Proof ``files`` on up to ``jobs`` workers; returns the files not done (when stopped)."""
+        retry: list[str] = []
+        workers = min(jobs, len(files))
+        left = self._run_queue(deque((f, 0) for f in files), workers, threads or threads_per_worker(jobs, workers),
+                               retry)
+        if left or not retry:
+            return left
+        return self._run_queue(deque((f, 1) for f in retry), 1, threads or jobs, [])
+
+    def _run_queue(self, queue: deque, n_workers: int, per_worker: int, retry: list[str]) -> list[str]:
+        """One pool of ``n_workers`` workers of ``per_worker`` threads over ``queue`` ((file,
+        attempt) pairs); files whose worker died on a first attempt go to ``retry``. Returns the
+        files not done when a signal stopped it."""
+        if not queue:
+            return []
+        self.workers = [self._spawn(per_worker) for _ in range(min(n_workers, len(queue)))]
+        try:
+            for w in list(self.workers):
+                self._feed(w, queue, per_worker)
+            while any(w.file is not None for w in self.workers):
+                if self.signum is not None:
+                    raise _Stop
+                busy = [w for w in self.workers if w.file is not None]
+                ready = set(mp_wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=0.25))
+                for w in busy:
+                    if w.conn in ready:
+                        try:
+                            rows = w.conn.recv()
+                        except (EOFError, OSError):
+                            self._died(w, queue, per_worker, retry)
+                            continue
+                        w.file = None
+                        self.record(rows)
+                        self._feed(w, queue, per_worker)
+                    elif w.proc.sentinel in ready:
+                        self._died(w, queue, per_worker, retry)
+        except _Stop:
+            left = [w.file for w in self.workers if w.file is not None] + [f for f, _ in queue] + \
+                   [f for f in retry if f not in {w.file for w in self.workers}]
+            self._end_workers(kill=True)
+            return left
+        except BaseException:
+            self._end_workers(kill=True)
+            raise
+        self._end_workers(kill=False)
+        return []
+
+    def _spawn(self, threads: int) -> _Worker:
+        self.spawned += 1
+        return _Worker(self.ctx, threads, self.staging, self.spawned)
+
+    def _feed(self, w: _Worker, queue: deque, threads: int) -> None:
+        """The next file for idle worker ``w``; a worker with nothing left to do is ended."""
+        while queue:
+            f, attempt = queue.popleft()
+            stem = Path(f).stem
+            task = {**self.task_args, "path": f, "staging": str(w.staging), "records": self.records.get(stem, {}),
+                    "attempt": attempt}
+            try:
+                w.conn.send(task)
+            except OSError:  # it died while idle: note it, replace it, hand the file to the new one
+                queue.appendleft((f, attempt))
+                w = self._replace(w, None, threads)
+                continue
+            w.file, w.attempt = f, attempt
+            return
+        w.stop(kill=False)
+        self.workers.remove(w)
+
+    def _replace(self, w: _Worker, file: str | None, threads: int) -> _Worker:
+        w.proc.join(5)
+        code = w.proc.exitcode
+        w.stop(kill=True)
+        event = {"event": "worker died", "pid": w.proc.pid, "file": file,
+                 "exit": code, "signal": -code if code is not None and code < 0 else None}
+        if event["signal"]:
+            event["signal_name"] = _signal_name(event["signal"])
+        self.events.append(event)
+        i = self.workers.index(w)
+        self.workers[i] = self._spawn(threads)
+        return self.workers[i]
+
+    def _died(self, w: _Worker, queue: deque, threads: int, retry: list[str]) -> None:
+        f, attempt = w.file, w.attempt
+        w.file = None
+        new = self._replace(w, f, threads)
+        event = self.events[-1]
+        how = (f"worker killed by signal {event['signal']} ({event['signal_name']})" if event["signal"]
+               else f"worker exited with status {event['exit']}")
+        if attempt == 0:
+            event["action"] = "retried"
+            retry.append(f)
+        else:
+            event["action"] = "failed"
+            self.record([asdict(Row(f, None, "error",
+                                    error=f"{f}: {how} while proofing this file, on its retry too"))])
+        if queue:
+            self._feed(new, queue, threads)
+        else:
+            new.stop(kill=False)
+            self.workers.remove(new)
+
+    def _end_workers(self, *, kill: bool) -> None:
+        for w in self.workers:
+            w.stop(kill=kill)
+        self.workers = []
+
+
 def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None = None, force: bool = False,
               suffix: str = ".png", stdout=None, threads: int | None = None) -> tuple[list[Row], int]:
     """Proof every input; write ``batch.json`` and ``batch.csv`` into ``out_dir``. Returns the rows and
     the number of failed files. ``jobs``: cores to use (default: all); ``threads``: kernel threads per
-    worker instead of ``threads_per_worker`` (benchmarks/jobs_throughput.py compares the two)."""
+    worker instead of ``threads_per_worker`` (benchmarks/jobs_throughput.py compares the two).
+
+    Before any job: an output that is an input is an InputError, an output folder that cannot be
+    made or written an OutputError. SIGINT/SIGTERM (in the main thread) stop the queue and raise
+    BatchStopped (exit 130/143) once the summary of what finished is written; so does a bug in
+    the batch itself (exit 70)."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from inkproof.inks import InkLibrary
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     files = expand_inputs(inputs)
+    check_outputs_are_not_inputs(files, out, suffix)
     digest = InkLibrary.load(opts["inks"] or ()).digest()
     jobs = max(1, jobs or os.cpu_count() or 1)
+    staging = prepare_output_folder(out)
     rows: list[Row] = []
+    events: list[dict] = []
     console = Console(file=stdout or io.StringIO(), stderr=False)
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                TextColumn("ETA"), TimeRemainingColumn())
     pending = [str(f) for f in files]
-    with Progress(*columns, console=console, transient=False) as bar:
-        task = bar.add_task("proofing", total=len(pending))
+    task_args = {"out_dir": str(out), "opts": opts, "suffix": suffix, "force": force, "library_digest": digest}
+    main_thread = threading.current_thread() is threading.main_thread()
+    saved = {}
+    try:
+        with Progress(*columns, console=console, transient=False) as bar, _pool_environment():
+            task = bar.add_task("proofing", total=len(pending))
 
-        def record(new_rows: list[dict]):
-            for r in new_rows:
-                rows.append(Row(**r))
-            last = new_rows[-1] if new_rows else None
-            state = f"{Path(last['file']).name}: {last['status']}" if last else ""
-            bar.update(task, advance=1, description=f"proofing {state}"[:60])
+            def record(new_rows: list[dict]):
+                for r in new_rows:
+                    rows.append(Row(**r))
+                last = new_rows[-1] if new_rows else None
+                state = f"{Path(last['file']).name}: {last['status']}" if last else ""
+                bar.update(task, advance=1, description=f"proofing {state}"[:60])
 
-        suspects: list[str] = []
-        while pending or suspects:
-            if suspects:  # files in flight when a worker died: one at a time, alone
-                batch, parallel = [suspects.pop(0)], 1
-            else:
-                batch, pending, parallel = pending, [], jobs
-            workers = min(parallel, len(batch))
-            with _pool_environment(), \
-                    cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_init_worker,
-                                           initargs=(threads or threads_per_worker(jobs, workers),)) as pool:
-                futures = {pool.submit(proof_file, f, str(out), opts, suffix, force, digest): f for f in batch}
-                broken: list[str] = []
-                for fut in cf.as_completed(futures):
-                    f = futures[fut]
-                    try:
-                        record(fut.result())
-                    except cf.process.BrokenProcessPool:
-                        broken.append(f)
-                if broken:
-                    if parallel == 1:
-                        record([asdict(Row(f, None, "error", error=f"{f}: the worker process crashed on this file"))
-                                for f in broken])
-                    else:
-                        suspects.extend(broken)
-    rows.sort(key=lambda r: (r.file, r.page or 0))
-    _write_summary(out, rows)
+            scheduler = _Scheduler(_context(), out, staging, task_args, _previous_records(out), record, events)
+            if main_thread:
+                for s in (signal.SIGINT, signal.SIGTERM):
+                    saved[s] = signal.signal(s, scheduler.on_signal)
+            try:
+                left = scheduler.run(pending, jobs, threads)
+            except Exception as e:  # a bug in the batch itself: what finished is still summarised
+                done = {r.file for r in rows}
+                rows.extend(Row(f, None, "cancelled", error=f"{f}: not done (the batch stopped on an internal error)")
+                            for f in pending if f not in done)
+                _finish(out, staging, rows, events, "internal error")
+                raise BatchStopped(f"internal error in inkproof batch ({type(e).__name__}: {e}; please report it); "
+                                   f"the summary of what finished is in {out / 'batch.json'}",
+                                   ExitStatus.INTERNAL, rows) from e
+            if scheduler.signum is not None:
+                name = _signal_name(scheduler.signum)
+                cancelled = list(dict.fromkeys(left))
+                rows.extend(Row(f, None, "cancelled", error=f"{f}: not done (the batch was stopped by {name})")
+                            for f in cancelled)
+                events.append({"event": "stopped", "signal": scheduler.signum, "signal_name": name,
+                               "cancelled": len(cancelled)})
+                _finish(out, staging, rows, events, "interrupted")
+                raise BatchStopped(f"{out}: stopped by {name}: {len(cancelled)} file(s) not done; the summary "
+                                   f"of what finished is in {out / 'batch.json'}", 128 + scheduler.signum, rows)
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+        shutil.rmtree(staging, ignore_errors=True)
+    _finish(out, staging, rows, events, "complete")
     failed = len({r.file for r in rows if r.status == "error"})
     return rows, failed
+
+
+def _finish(out: Path, staging: Path, rows: list[Row], events: list[dict], status: str) -> None:
+    shutil.rmtree(staging, ignore_errors=True)
+    rows.sort(key=lambda r: (r.file, r.page or 0))
+    _write_summary(out, rows, events, status)
+
+
+def print_report(rows: list[Row], output: str, *, stdout, stderr) -> None:
+    """Every failed file's one-line error on stderr, then the counts on stdout."""
+    for r in rows:
+        if r.status == "error":
+            print(f"inkproof: error: {r.error}", file=stderr)
+    counts = {s: sum(r.status == s for r in rows) for s in STATUSES}
+    cancelled = f", {counts['cancelled']} cancelled" if counts["cancelled"] else ""
+    print(f"{output}: {counts['ok']} proofed, {counts['skipped']} up to date, {counts['error']} failed"
+          f"{cancelled} (batch.json, batch.csv)", file=stdout)
 
 
 #: What the forkserver imports once for every worker: the pipeline, and the modules a proof imports
@@ -276,11 +808,14 @@ def _init_worker(threads: int) -> None:
         os.environ["NUMBA_NUM_THREADS"] = str(min(threads, int(limit)) if limit and limit.isdigit() else threads)
 
 
-def _write_summary(out: Path, rows: list[Row]) -> None:
+def _write_summary(out: Path, rows: list[Row], events: list[dict] | None = None, status: str = "complete") -> None:
+    """batch.json (``status``: complete | interrupted | internal error; ``events``: worker deaths,
+    the signal that stopped the batch; ``rows``) and batch.csv (the rows), atomically."""
     from inkproof.output import atomic_write
 
     def write_json(tmp):
-        Path(tmp).write_text(json.dumps({"inkproof": __version__, "rows": [asdict(r) for r in rows]}, indent=2))
+        Path(tmp).write_text(json.dumps({"inkproof": __version__, "status": status, "events": events or [],
+                                         "rows": [asdict(r) for r in rows]}, indent=2))
 
     def write_csv(tmp):
         with open(tmp, "w", newline="") as f:

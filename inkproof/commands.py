@@ -234,19 +234,18 @@ def _sweep(static, setup: ViewSetup, output: str, n: int, extra: dict, *, stdout
 
 def batch(inputs, output: str, opts: dict, *, jobs, force: bool, suffix: str, stdout, stderr) -> int:
     """Proof many files; one-line errors per failed file on stderr, summary in batch.json/csv."""
-    from inkproof.batch import run_batch
+    from inkproof.batch import BatchStopped, print_report, run_batch
 
     if opts["sweep"]:
         raise InputError("--sweep is for one job (inkproof proof); batch writes one proof per page")
     if opts["webcam"] is not None and str(opts["webcam"]).strip().isdigit():
         opts = {**opts, "webcam": str(batch_webcam_frame(str(opts["webcam"]), Path(output)))}
-    rows, failed = run_batch(inputs, output, opts, jobs=jobs, force=force, suffix=suffix, stdout=stdout)
-    for r in rows:
-        if r.status == "error":
-            print(f"inkproof: error: {r.error}", file=stderr)
-    counts = {s: sum(r.status == s for r in rows) for s in ("ok", "skipped", "error")}
-    print(f"{output}: {counts['ok']} proofed, {counts['skipped']} up to date, {counts['error']} failed "
-          f"(batch.json, batch.csv)", file=stdout)
+    try:
+        rows, failed = run_batch(inputs, output, opts, jobs=jobs, force=force, suffix=suffix, stdout=stdout)
+    except BatchStopped as e:  # SIGINT/SIGTERM or a bug in batch: what finished, then the reason
+        print_report(e.rows, output, stdout=stdout, stderr=stderr)
+        raise
+    print_report(rows, output, stdout=stdout, stderr=stderr)
     return ExitStatus.FAILED if failed else ExitStatus.OK
 
 
@@ -261,8 +260,10 @@ def batch_webcam_frame(camera: str, out_dir: Path) -> Path:
     from inkproof.io.camera import load_frame
     from inkproof.output import atomic_write
 
+    from inkproof.batch import prepare_output_folder
+
     frame = load_frame(camera)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    prepare_output_folder(out_dir).rmdir()  # a one-line error, not an OSError, for an unusable -o
     target = out_dir / "batch-webcam.png"
 
     def write(tmp):

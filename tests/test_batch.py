@@ -1,6 +1,7 @@
 """``inkproof batch``: bad files become error rows, good ones are proofed, re-runs skip what is done."""
 
 import csv
+import hashlib
 import io
 import json
 import os
@@ -45,7 +46,10 @@ def test_bad_files_become_error_rows_and_the_good_ones_are_proofed(tmp_path, job
     with open(out / "batch.csv") as f:
         table = list(csv.DictReader(f))
     assert [r["file"].split("/")[-1] for r in table] == sorted(rows)
-    assert set(table[0]) == {"file", "page", "status", "error", "inks", "time_s", "output"}
+    assert set(table[0]) == {"file", "page", "status", "error", "inks", "time_s", "output", "bytes", "sha256"}
+    card = out / "card.png"  # an ok row records the verified file's size and hash
+    assert rows["card.tif"]["bytes"] == card.stat().st_size
+    assert rows["card.tif"]["sha256"] == hashlib.sha256(card.read_bytes()).hexdigest()
 
 
 def test_rerun_skips_up_to_date_proofs_and_force_redoes_them(tmp_path, examples_dir):
