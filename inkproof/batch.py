@@ -30,7 +30,6 @@ every page.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import glob
 import hashlib
@@ -524,10 +523,6 @@ class BatchStopped(InkproofError):
         self.rows = rows
 
 
-class _Stop(Exception):
-    """SIGINT/SIGTERM arrived: leave the scheduling loop."""
-
-
 class _Scheduler:
     """Hands files to worker processes and collects their rows. A worker that dies (a crash in a
     backend, the OOM killer, kill -9) costs only the file it was proofing: the kill is an event in
@@ -535,15 +530,13 @@ class _Scheduler:
     once at the end, alone with the whole core budget; killed again, it is an error row naming the
     signal. SIGINT/SIGTERM stop the queue: the workers are ended, what was not done is "cancelled"."""
 
-    def __init__(self, ctx, out: Path, staging: Path, task_args: dict, records: dict, record, events: list):
+    def __init__(self, ctx, out: Path, staging: Path, task_args: dict, records: dict, record, events: list,
+                 stop: "_StopSignals"):
         self.ctx, self.out, self.staging = ctx, out, staging
         self.task_args, self.records, self.record, self.events = task_args, records, record, events
+        self.stop = stop
         self.workers: list[_Worker] = []
         self.spawned = 0
-        self.signum: int | None = None
-
-    def on_signal(self, signum, _frame):
-        self.signum = signum
 
     def run(self, files: list[str], jobs: int, threads: int | None) -> list[str]:
         """Proof ``files`` on up to ``jobs`` workers; returns the files not done (when stopped)."""
@@ -566,8 +559,10 @@ class _Scheduler:
             for w in list(self.workers):
                 self._feed(w, queue, per_worker)
             while any(w.file is not None for w in self.workers):
-                if self.signum is not None:
-                    raise _Stop
+                if self.stop.signum is not None:  # the files in flight, queued, waiting for a retry
+                    left = [w.file for w in self.workers if w.file is not None] + [f for f, _ in queue] + retry
+                    self._end_workers(kill=True)
+                    return left
                 busy = [w for w in self.workers if w.file is not None]
                 ready = set(mp_wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=0.25))
                 for w in busy:
@@ -582,11 +577,6 @@ class _Scheduler:
                         self._feed(w, queue, per_worker)
                     elif w.proc.sentinel in ready:
                         self._died(w, queue, per_worker, retry)
-        except _Stop:
-            left = [w.file for w in self.workers if w.file is not None] + [f for f, _ in queue] + \
-                   [f for f in retry if f not in {w.file for w in self.workers}]
-            self._end_workers(kill=True)
-            return left
         except BaseException:
             self._end_workers(kill=True)
             raise
@@ -674,7 +664,6 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
     check_outputs_are_not_inputs(files, out, suffix)
     digest = InkLibrary.load(opts["inks"] or ()).digest()
     jobs = max(1, jobs or os.cpu_count() or 1)
-    staging = prepare_output_folder(out)
     rows: list[Row] = []
     events: list[dict] = []
     console = Console(file=stdout or io.StringIO(), stderr=False)
@@ -682,50 +671,68 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
                TextColumn("ETA"), TimeRemainingColumn())
     pending = [str(f) for f in files]
     task_args = {"out_dir": str(out), "opts": opts, "suffix": suffix, "force": force, "library_digest": digest}
-    main_thread = threading.current_thread() is threading.main_thread()
-    saved = {}
-    try:
-        with Progress(*columns, console=console, transient=False) as bar, _pool_environment():
-            task = bar.add_task("proofing", total=len(pending))
+    with _StopSignals() as stop:  # from before the staging folder exists until the summary is written
+        staging = prepare_output_folder(out)
+        try:
+            with Progress(*columns, console=console, transient=False) as bar, _pool_environment():
+                task = bar.add_task("proofing", total=len(pending))
 
-            def record(new_rows: list[dict]):
-                for r in new_rows:
-                    rows.append(Row(**r))
-                last = new_rows[-1] if new_rows else None
-                state = f"{Path(last['file']).name}: {last['status']}" if last else ""
-                bar.update(task, advance=1, description=f"proofing {state}"[:60])
+                def record(new_rows: list[dict]):
+                    for r in new_rows:
+                        rows.append(Row(**r))
+                    last = new_rows[-1] if new_rows else None
+                    state = f"{Path(last['file']).name}: {last['status']}" if last else ""
+                    bar.update(task, advance=1, description=f"proofing {state}"[:60])
 
-            scheduler = _Scheduler(_context(), out, staging, task_args, _previous_records(out), record, events)
-            if main_thread:
-                for s in (signal.SIGINT, signal.SIGTERM):
-                    saved[s] = signal.signal(s, scheduler.on_signal)
-            try:
-                left = scheduler.run(pending, jobs, threads)
-            except Exception as e:  # a bug in the batch itself: what finished is still summarised
-                done = {r.file for r in rows}
-                rows.extend(Row(f, None, "cancelled", error=f"{f}: not done (the batch stopped on an internal error)")
-                            for f in pending if f not in done)
-                _finish(out, staging, rows, events, "internal error")
-                raise BatchStopped(f"internal error in inkproof batch ({type(e).__name__}: {e}; please report it); "
-                                   f"the summary of what finished is in {out / 'batch.json'}",
-                                   ExitStatus.INTERNAL, rows) from e
-            if scheduler.signum is not None:
-                name = _signal_name(scheduler.signum)
-                cancelled = list(dict.fromkeys(left))
-                rows.extend(Row(f, None, "cancelled", error=f"{f}: not done (the batch was stopped by {name})")
-                            for f in cancelled)
-                events.append({"event": "stopped", "signal": scheduler.signum, "signal_name": name,
-                               "cancelled": len(cancelled)})
-                _finish(out, staging, rows, events, "interrupted")
-                raise BatchStopped(f"{out}: stopped by {name}: {len(cancelled)} file(s) not done; the summary "
-                                   f"of what finished is in {out / 'batch.json'}", 128 + scheduler.signum, rows)
-    finally:
-        for s, handler in saved.items():
-            signal.signal(s, handler)
-        shutil.rmtree(staging, ignore_errors=True)
-    _finish(out, staging, rows, events, "complete")
+                scheduler = _Scheduler(_context(), out, staging, task_args, _previous_records(out), record, events,
+                                       stop)
+                try:
+                    left = scheduler.run(pending, jobs, threads)
+                except Exception as e:  # a bug in the batch itself: what finished is still summarised
+                    done = {r.file for r in rows}
+                    rows.extend(Row(f, None, "cancelled", error=f"{f}: not done (the batch stopped on an internal "
+                                                                 "error)") for f in pending if f not in done)
+                    _finish(out, staging, rows, events, "internal error")
+                    raise BatchStopped(f"internal error in inkproof batch ({type(e).__name__}: {e}; please report "
+                                       f"it); the summary of what finished is in {out / 'batch.json'}",
+                                       ExitStatus.INTERNAL, rows) from e
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        if stop.signum is not None:
+            name = _signal_name(stop.signum)
+            cancelled = list(dict.fromkeys(left))
+            rows.extend(Row(f, None, "cancelled", error=f"{f}: not done (the batch was stopped by {name})")
+                        for f in cancelled)
+            events.append({"event": "stopped", "signal": stop.signum, "signal_name": name, "cancelled": len(cancelled)})
+            _finish(out, staging, rows, events, "interrupted")
+            raise BatchStopped(f"{out}: stopped by {name}: {len(cancelled)} file(s) not done; the summary "
+                               f"of what finished is in {out / 'batch.json'}", 128 + stop.signum, rows)
+        _finish(out, staging, rows, events, "complete")
     failed = len({r.file for r in rows if r.status == "error"})
     return rows, failed
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM noted (``signum``) instead of acted on, while the batch runs, so that it
+    can stop its queue, end its workers and write its summary; the previous handlers restored after.
+    Only in the main thread (the only one Python delivers signals to)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __enter__(self):
+        self.signum = None
+        self.saved = {}
+        if threading.current_thread() is threading.main_thread():
+            self.saved = {s: signal.signal(s, self._note) for s in self.SIGNALS}
+        return self
+
+    def _note(self, signum, _frame):
+        self.signum = signum
+
+    def __exit__(self, *exc):
+        for s, handler in self.saved.items():
+            signal.signal(s, handler)
+        return False
 
 
 def _finish(out: Path, staging: Path, rows: list[Row], events: list[dict], status: str) -> None:
