@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from inkproof.batch import FAULT_ENV, STAGING_PREFIX
@@ -89,6 +90,16 @@ def summary(out: Path) -> dict:
     data = json.loads((out / "batch.json").read_text())
     data["by_name"] = {Path(r["file"]).name: r for r in data["rows"]}
     return data
+
+
+def pixels(path: Path) -> np.ndarray:
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    try:
+        return inp.read_image()
+    finally:
+        inp.close()
 
 
 def listing(folder: Path) -> list[str]:
@@ -203,8 +214,8 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(tmp_path, cards):
     assert code == 2 and str(cards / "c.tif") in err, err
     assert listing(other) == ["c.tif"] and (cards / "c.tif").read_bytes() and \
         hashlib.sha256((cards / "c.tif").read_bytes()).hexdigest() == before["c.tif"]
-    code, _, err = batch(cards, "-o", cards, "--env", "studio", "--jobs", "1")  # PNG proofs beside them: fine
-    assert code == 0, err
+    code, _, err = batch(cards / "a.tif", "-o", cards, "--env", "studio", "--jobs", "1")  # a PNG beside it: fine
+    assert code == 0 and (cards / "a.png").is_file(), err
 
 
 # --- R6: signals and killed workers -----------------------------------------------------------------
@@ -304,25 +315,26 @@ def test_a_write_cut_short_is_an_error_row_not_ok(tmp_path, cards):
     assert listing(out) == ["batch.csv", "batch.json"]
 
 
-@pytest.mark.parametrize("damage", ["truncated", "empty"])
-def test_a_truncated_or_empty_output_is_never_up_to_date(tmp_path, cards, damage):
+@pytest.mark.parametrize("damage, fmt", [("truncated", "png"), ("empty", "png"), ("truncated", "tif")])
+def test_a_truncated_or_empty_output_is_never_up_to_date(tmp_path, cards, damage, fmt):
     """A proof cut to 60 % (its header and settings still readable) or to 0 bytes is re-proofed,
     with or without the batch.json that recorded its size and hash (without: it must decode);
     an intact one is up to date."""
     one = tmp_path / "one"
     one.mkdir()
     shutil.copy(cards / "a.tif", one / "a.tif")
-    out = tmp_path / "out"
-    args = (one, "-o", out, "--env", "studio", "--jobs", "1")
+    out, proof = tmp_path / "out", tmp_path / "out" / f"a.{fmt}"
+    args = (one, "-o", out, "--env", "studio", "--jobs", "1", "--format", fmt)
     assert batch(*args)[0] == 0
-    good = (out / "a.png").read_bytes()
+    good = proof.read_bytes()
+    good_pixels = pixels(proof)
     for keep_summary in (True, False):
-        (out / "a.png").write_bytes(good[: int(len(good) * 0.6)] if damage == "truncated" else b"")
+        proof.write_bytes(good[: int(len(good) * 0.6)] if damage == "truncated" else b"")
         if not keep_summary:
             (out / "batch.json").unlink()
         code, stdout, err = batch(*args)
         assert code == 0 and "1 proofed, 0 up to date" in stdout, (keep_summary, stdout, err)
-        assert (out / "a.png").read_bytes() == good
+        assert np.array_equal(pixels(proof), good_pixels)  # (a TIFF's DateTime tag differs)
     code, stdout, _ = batch(*args)
     assert code == 0 and "0 proofed, 1 up to date" in stdout
     (out / "batch.json").unlink()  # no record: the intact file decodes, so it is up to date
