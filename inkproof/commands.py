@@ -256,11 +256,10 @@ def batch_webcam_frame(camera: str, out_dir: Path) -> Path:
     re-proofs (the batch key stamps option files)."""
     import cv2
 
+    from inkproof.batch import prepare_output_folder
     from inkproof.errors import OutputError
     from inkproof.io.camera import load_frame
     from inkproof.output import atomic_write
-
-    from inkproof.batch import prepare_output_folder
 
     frame = load_frame(camera)
     prepare_output_folder(out_dir).rmdir()  # a one-line error, not an OSError, for an unusable -o
