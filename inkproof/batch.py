@@ -44,7 +44,6 @@ import struct
 import tempfile
 import threading
 import time
-import zlib
 from collections import deque
 from dataclasses import asdict, dataclass, field
 from multiprocessing.connection import wait as mp_wait
@@ -156,42 +155,6 @@ VERIFY_BAND_ROWS = 512
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def _check_png(path: Path) -> None:
-    """Walk a PNG's chunks (PNG spec, ISO/IEC 15948 §5): every chunk's CRC holds, the IDAT zlib
-    stream inflates to its end and to exactly the IHDR's rows (non-interlaced: height × (1 +
-    width × channels × depth/8) bytes), an IEND closes it. Inflated 4 MB at a time; raises
-    ValueError. Done here rather than by libpng, which prints its errors on stderr."""
-    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
-    inflate, inflated, expected = zlib.decompressobj(), 0, None
-    with open(path, "rb") as f:
-        if f.read(8) != PNG_SIGNATURE:
-            raise ValueError("not a PNG")
-        while True:
-            head = f.read(8)
-            if len(head) < 8:
-                raise ValueError("the file ends before its IEND chunk")
-            length, kind = struct.unpack(">I4s", head)
-            data, crc = f.read(length), f.read(4)
-            if len(data) < length or len(crc) < 4:
-                raise ValueError(f"the file ends inside a {kind.decode('latin-1')} chunk")
-            if zlib.crc32(kind + data) != int.from_bytes(crc, "big"):
-                raise ValueError(f"a {kind.decode('latin-1')} chunk fails its CRC")
-            if kind == b"IHDR":
-                w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", data)
-                if not interlace and colour in channels:
-                    expected = h * (1 + (w * channels[colour] * depth + 7) // 8)
-            elif kind == b"IDAT":
-                while data:
-                    inflated += len(inflate.decompress(data, 1 << 22))
-                    data = inflate.unconsumed_tail
-            elif kind == b"IEND":
-                break
-    if not inflate.eof:
-        raise ValueError("its image data ends early")
-    if expected is not None and inflated != expected:
-        raise ValueError(f"its image data is {inflated} bytes, the header says {expected}")
-
-
 def _check_decodes(path: Path) -> None:
     """Every scanline of a (TIFF) output decodes, read band by band; raises ValueError."""
     import OpenImageIO as oiio
@@ -213,7 +176,7 @@ def verify_output(path: Path, key: str, *, name: Path | None = None) -> tuple[in
     """Read a written proof back: not empty, its image data complete (a truncated or zero-filled
     file is not — a full disk that the encoder did not report), and it records ``key``. Returns
     its size in bytes and SHA-256; raises OutputError naming ``name`` (default ``path``)."""
-    from inkproof.output import read_settings
+    from inkproof.output import incomplete_reason, read_settings
 
     name = name or path
     size = path.stat().st_size
@@ -222,8 +185,13 @@ def verify_output(path: Path, key: str, *, name: Path | None = None) -> tuple[in
     try:
         with open(path, "rb") as f:
             png = f.read(8) == PNG_SIGNATURE
-        (_check_png if png else _check_decodes)(path)
-    except (ValueError, struct.error, zlib.error) as e:
+        if png:
+            problem = incomplete_reason(path, ".png")
+            if problem:
+                raise ValueError(problem)
+        else:
+            _check_decodes(path)
+    except (ValueError, struct.error) as e:
         raise OutputError(f"the written proof is damaged ({_one_line(e)}; disk full?)", name) from None
     try:
         recorded = read_settings(path).get("batch_key")
@@ -371,33 +339,19 @@ def _alive(pid: int) -> bool:
 
 def check_outputs_are_not_inputs(files: list[Path], out: Path, suffix: str) -> None:
     """A usage error (before any work) if a proof or summary this batch writes into ``out`` is one
-    of its inputs (``batch DIR -o DIR --format tif``), by file identity: symlinks and hard links
-    count. A PDF's page proofs are NAME-pN.SUFFIX."""
+    of its inputs (``batch DIR -o DIR --format tif``), by file identity
+    (``output.refuse_overwriting_inputs``: symlinks and hard links count). A PDF's page proofs are
+    NAME-pN.SUFFIX."""
+    from inkproof.output import refuse_overwriting_inputs
+
     if not out.is_dir():
-        return
-    ids = {}
-    for f in files:
-        try:
-            st = f.stat()
-        except OSError:
-            continue
-        ids[(st.st_dev, st.st_ino)] = f
-    if not ids:
         return
     candidates = [out / n for n in SUMMARY_FILES]
     for f in files:
         candidates.append(out / f"{f.stem}{suffix}")
         if f.suffix.lower() == ".pdf" or _is_pdf(f):
             candidates.extend(out.glob(f"{glob.escape(f.stem)}-p*{suffix}"))
-    for c in candidates:
-        try:
-            st = c.stat()
-        except OSError:
-            continue
-        job = ids.get((st.st_dev, st.st_ino))
-        if job is not None:
-            raise InputError(f"{job}: the batch would write its proof over this input (output {c}); "
-                             "choose another -o folder")
+    refuse_overwriting_inputs(candidates, files)
 
 
 def _previous_records(out: Path) -> dict[str, dict[str, dict]]:

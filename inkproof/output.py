@@ -232,33 +232,50 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def _png_problem(f, size: int) -> str | None:
+    """Walk a PNG's chunks (ISO/IEC 15948 §5): IHDR first, every chunk inside the file and its CRC-32
+    holding, the IDAT zlib stream inflating to its end and to exactly the IHDR's rows (non-interlaced:
+    height × (1 + ⌈width × channels × depth / 8⌉) bytes), IEND at the file's last byte. Inflated 4 MB
+    at a time. Done here rather than by libpng, which prints its errors on stderr."""
     if f.read(8) != _PNG_SIGNATURE:
         return "not a PNG (bad signature)"
+    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+    inflate, inflated, expected = zlib.decompressobj(), 0, None
     pos, first, idat = 8, True, False
     while True:
         head = f.read(8)
         if len(head) < 8:
             return f"PNG truncated at byte {pos} of its chunks (no IEND)"
         length, kind = struct.unpack(">I4s", head)
+        name = kind.decode("latin-1")
         if first and kind != b"IHDR":
             return "PNG does not start with IHDR"
         first = False
         if pos + 12 + length > size:
-            return f"PNG truncated: chunk {kind.decode('latin-1')!r} at byte {pos} runs past the end ({size} bytes)"
-        crc = zlib.crc32(kind)
-        left = length
-        while left:
-            block = f.read(min(left, 1 << 20))
-            crc = zlib.crc32(block, crc)
-            left -= len(block)
+            return f"PNG truncated: chunk {name!r} at byte {pos} runs past the end ({size} bytes)"
+        data = f.read(length)
         (stored,) = struct.unpack(">I", f.read(4))
-        if stored != crc:
-            return f"PNG chunk {kind.decode('latin-1')!r} at byte {pos} is damaged (CRC mismatch)"
-        idat |= kind == b"IDAT"
+        if stored != zlib.crc32(kind + data):
+            return f"PNG chunk {name!r} at byte {pos} is damaged (CRC mismatch)"
+        if kind == b"IHDR" and length == 13:
+            w, h, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", data)
+            if not interlace and colour in channels:
+                expected = h * (1 + (w * channels[colour] * depth + 7) // 8)
+        elif kind == b"IDAT":
+            idat = True
+            try:
+                while data:
+                    inflated += len(inflate.decompress(data, 1 << 22))
+                    data = inflate.unconsumed_tail
+            except zlib.error as e:
+                return f"PNG image data is damaged ({e})"
         pos += 12 + length
         if kind == b"IEND":
             if not idat:
                 return "PNG holds no image data (no IDAT)"
+            if not inflate.eof:
+                return "PNG image data ends early"
+            if expected is not None and inflated != expected:
+                return f"PNG image data is {inflated} bytes, its header says {expected}"
             return None if pos == size else f"PNG has {size - pos} stray bytes after IEND"
 
 
@@ -335,7 +352,7 @@ def refuse_overwriting_inputs(outputs, inputs) -> None:
         if out is None or (ident := _identity(out)) not in known:
             continue
         source = known[ident]
-        what = "the input" if os.path.realpath(out) == os.path.realpath(source) else f"the input {source}"
+        what = "the input" if os.path.abspath(out) == os.path.abspath(source) else f"the input {source}"
         raise OutputError(f"output would overwrite {what} (a job or option file); choose another -o", out)
 
 

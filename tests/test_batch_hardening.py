@@ -205,7 +205,7 @@ def test_an_output_that_is_an_input_is_refused_before_any_work(tmp_path, cards):
     before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in cards.iterdir()}
     code, stdout, err = batch(cards, "-o", cards, "--format", "tif", "--env", "studio")
     no_traceback(err)
-    assert code == 2 and err.count("\n") == 1 and "would write its proof over this input" in err, err
+    assert code == 2 and err.count("\n") == 1 and "would overwrite" in err, err
     assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in cards.iterdir()} == before
     other = tmp_path / "other"
     other.mkdir()
