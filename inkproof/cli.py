@@ -34,7 +34,7 @@ PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
     "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
     "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
-    "gs_timeout": 300.0, "precision": "link",
+    "gs_timeout": 300.0, "precision": "link", "bloom": 0.5,  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
 }
 
 
@@ -107,6 +107,9 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="display: sRGB (default), display-p3, rec2020, or an RGB display .icc file")
     c.add_argument("--clamp", choices=["hue", "clip"], default=S,
                    help="highlight clamp: hue-preserving (default) or naive clipping")
+    c.add_argument("--bloom", type=float, default=S, metavar="STRENGTH",
+                   help="share (0-1) of the light above display white spread as glare before the clamp "
+                        "(default 0.5; 0 = off)")
     c.add_argument("--inks", action="append", default=S, metavar="FILE", help="extra ink library (TOML); repeatable")
     c.add_argument("--spot-names", type=_names, default=S, metavar="A,B",
                    help="names of a TIFF's spot channels when the file does not carry them")

@@ -136,6 +136,12 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
             _check_whole_page(opts)
         else:
             source = band_source(job_path, opts, strict=opts["stream"] == "always")
+            if source is not None and opts["stream"] == "auto" and bloom_strength(opts["bloom"]) > 0 \
+                    and source.shape[0] * source.shape[1] <= BLOOM_WHOLE_PAGE_PX:
+                source.close()  # bloom needs the whole picture, and this page fits in memory
+                source = None
+            elif source is not None and bloom_strength(opts["bloom"]) > 0:
+                extra["bloom"] = "0 (banded proof: bloom needs the whole page, --stream never)"
             if source is not None:
                 with source:
                     settings = render_settings(opts)
@@ -150,6 +156,12 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
                      setup.eye_mm, setup.eye_source)
+
+
+#: Largest page (px) ``--stream auto`` proofs whole for the bloom (a spatial filter needs the whole
+#: picture): 2²³ ≈ 8.4 Mpx — A5 at 300 dpi (4.4 Mpx) is proofed whole, A4 (8.7 Mpx) streams, in
+#: bounded memory and without bloom (recorded in the output's settings).
+BLOOM_WHOLE_PAGE_PX = 1 << 23
 
 
 def _whole_page(job_path: str | Path, opts: dict):
@@ -198,13 +210,24 @@ def band_source(job_path: str | Path, opts: dict, *, strict: bool = False):
         return None  # tiled, rotated or not CMYK: read_job says what is wrong, or reads it whole
 
 
+def bloom_strength(value) -> float:
+    """``--bloom`` (or the config's ``bloom``) as a strength in [0, 1]; InputError otherwise."""
+    try:
+        strength = float(value)
+    except (TypeError, ValueError):
+        strength = float("nan")
+    if isinstance(value, bool) or not 0.0 <= strength <= 1.0:
+        raise InputError(f"--bloom must be a number from 0 (off) to 1, got {value!r}")
+    return strength
+
+
 def render_settings(opts: dict):
     """The RenderSettings the proof options ``opts`` (cli.PROOF_DEFAULTS keys) ask for — one place
     for proof, the banded proof and batch."""
     from inkproof import render
     return render.RenderSettings(press=str(opts["press"]), intent=opts["intent"], display=opts["display"],
                                  clamp=opts["clamp"], view_model=opts["view_model"],
-                                 precision=opts["precision"],
+                                 precision=opts["precision"], bloom=bloom_strength(opts["bloom"]),
                                  ink_files=tuple(str(p) for p in opts["inks"] or ()))
 
 
@@ -328,9 +351,13 @@ def demo(output: str, *, stdout) -> int:
     write_image(target, side_by_side, icc_profile=display_profile("sRGB").data,
                 settings={**static.provenance, "layout": "left: clamp=hue, right: clamp=clip",
                           "environment": setup.environment.source, "eye_mm": list(setup.eye_mm)}, bits=8)
+    from inkproof.color.clamp import clamp_difference
+    g = static.gloss
+    share, dh = clamp_difference(hue, clip, g.index[g.metallic > 0.5], display=static.settings.display)
     for path, s in written:
         print(f"{path}: eye ({', '.join(f'{v:.0f}' for v in s.eye_mm)}) mm [{s.eye_source}]", file=stdout)
-    print(f"{target}: left hue-preserving clamp, right plain clipping", file=stdout)
+    print(f"{target}: left hue-preserving clamp, right plain clipping: {100 * share:.1f} % of the metal "
+          f"pixels differ, hue up to {dh:.1f}° apart", file=stdout)
     return ExitStatus.OK
 
 

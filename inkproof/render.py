@@ -16,6 +16,7 @@ import numpy as np
 
 from inkproof import __version__
 from inkproof.color import icc
+from inkproof.color.bloom import BLOOM_DEFAULT, bloom
 from inkproof.color.clamp import clamp_highlights
 from inkproof.color.compose import SpotLayer, compose_spots
 from inkproof.errors import InputError, ProfileError
@@ -35,6 +36,8 @@ class RenderSettings:
     intent: icc.Intent = "absolute"
     display: str = "sRGB"
     clamp: Literal["hue", "clip"] = "hue"
+    #: Share of the light above display white spread as glare before the clamp (color/bloom.py); 0: off.
+    bloom: float = BLOOM_DEFAULT
     view_model: ViewModel = "per-pixel"
     gloss_method: str = "split-sum"  # shading.SPECULAR_METHODS: split-sum (default), paper-mip, …
     ink_files: tuple[str, ...] = ()
@@ -133,6 +136,7 @@ def prepare(job: Job, settings: RenderSettings = RenderSettings(), *, library: I
         "cmyk_to_lab": "float32 AToB evaluation (inkproof.color.clut), multilinear",
         "ink_library_sha256_16": library.digest(),
         "clamp": settings.clamp,
+        "bloom": settings.bloom,
         "view_model": settings.view_model,
         "gloss_method": settings.gloss_method,
         "precision": "exact",  # this whole-page chain; a banded proof records its settings.precision
@@ -169,6 +173,12 @@ def render_view(static: StaticLayers, environment: Environment, eye_mm, *,
 
 
 def finish(static: StaticLayers, rgb_linear: np.ndarray) -> np.ndarray:
-    """Clamp (hue-preserving or clip, per settings) and encode: display-encoded H×W×3 float32 in [0, 1]."""
-    clamped = clamp_highlights(rgb_linear, method=static.settings.clamp, display=static.settings.display)
+    """Bloom (light above white spread as glare, ``settings.bloom``), clamp (hue-preserving or clip,
+    per settings) and encode: display-encoded H×W×3 float32 in [0, 1]. The bloom's widths are in
+    screen mm, so the picture is taken at the job's dpi (its physical size)."""
+    s = static.settings
+    if s.bloom > 0:
+        rgb_linear = bloom(rgb_linear, strength=s.bloom, display=s.display,
+                           pixel_mm=(MM_PER_INCH / static.job.dpi[0], MM_PER_INCH / static.job.dpi[1]))
+    clamped = clamp_highlights(rgb_linear, method=s.clamp, display=s.display)
     return icc.transfer_encode(clamped, static.settings.display)

@@ -573,6 +573,7 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
 
     library = library or InkLibrary.load(settings.ink_files)
     library.resolve(source.names, source=source.path)  # unknown inks fail before any output
+    settings = replace(settings, bloom=0.0)  # bloom spreads light across the picture: whole pages only
     face = face_size_for_inks(source.names, settings, library)
     env = environment(face) if callable(environment) else environment
     eye = tuple(float(v) for v in eye_mm)

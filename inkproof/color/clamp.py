@@ -63,3 +63,31 @@ def clamp_highlights(rgb_linear: np.ndarray, *, method: Literal["hue", "clip"] =
     rgb_new = rgb_new / np.maximum(rgb_new.max(axis=-1), 1.0)[:, None]
     out[over] = np.clip(rgb_new, 0.0, 1.0)
     return out
+
+
+def clamp_difference(encoded_a: np.ndarray, encoded_b: np.ndarray, index: np.ndarray, *,
+                     display: str = "sRGB", bits: int = 8) -> tuple[float, float]:
+    """How two clampings of one view differ at pixels ``index`` (flat indices into H×W).
+
+    Domain: ``encoded_a``, ``encoded_b`` H×W×3 display-encoded [0, 1] (``render.finish`` output).
+    Range: (share of the pixels whose ``bits``-bit code differs in any channel, 0…1; the largest
+    CIELAB D50 hue-angle difference among those pixels, degrees, 0…180). ``inkproof demo`` prints
+    it for ``--clamp hue`` against ``--clamp clip``.
+    """
+    from inkproof.color.icc import transfer_decode
+    from inkproof.output import quantize
+
+    index = np.asarray(index, np.int64)
+    if index.size == 0:
+        return 0.0, 0.0
+    differ = (quantize(encoded_a, bits) != quantize(encoded_b, bits)).any(axis=-1).reshape(-1)[index]
+    if not differ.any():
+        return 0.0, 0.0
+    xyz_from_rgb = np.linalg.inv(display_from_xyz_d50(display)).astype(np.float32)
+    hues = []
+    for encoded in (encoded_a, encoded_b):
+        rgb = transfer_decode(np.asarray(encoded, np.float32).reshape(-1, 3)[index[differ]], display)
+        lab = xyz_to_lab(rgb @ xyz_from_rgb.T)
+        hues.append(np.degrees(np.arctan2(lab[:, 2], lab[:, 1])))
+    dh = np.abs((hues[0] - hues[1] + 180.0) % 360.0 - 180.0)
+    return float(differ.mean()), float(dh.max())
