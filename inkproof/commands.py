@@ -319,7 +319,8 @@ def examples_dir() -> Path:
 
 def demo(output: str, *, stdout) -> int:
     """Render the example card from a left, centre and right head position (webcam frames with a face),
-    and a side-by-side of the hue-preserving clamp against plain clipping."""
+    and a side-by-side of the hue-preserving clamp against plain clipping (the centre head, ``studio``
+    preset), printing how many metal pixels the two differ at and by how much hue."""
     from inkproof import render
     from inkproof.io import read_job
     from inkproof.output import write_image
@@ -339,8 +340,10 @@ def demo(output: str, *, stdout) -> int:
         target = out / f"card-head-{side}.png"
         render_to_file(static, setup, target, bits=8, extra={"webcam": f"examples/frames/{frame}"})
         written.append((target, setup))
-    # hue-preserving vs clipping, same view (centre frame)
-    setup = view_setup({**opts, "webcam": str(ex / "frames" / "webcam-head-centre.jpg")}, face_size=size)
+    # hue-preserving vs clipping, same view: the centre head in the studio preset, whose softbox is
+    # above display white in the panel's reflection (a clipped 8-bit webcam frame has no such light)
+    centre = written[1][1]
+    setup = view_setup({**opts, "env": "studio", "eye": centre.eye_mm}, face_size=size)
     rgb = render.render_view(static, setup.environment, setup.eye_mm)
     hue = render.finish(static, rgb)
     clip_static = replace(static, settings=replace(static.settings, clamp="clip"))

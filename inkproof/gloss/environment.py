@@ -1173,21 +1173,52 @@ def environment_from_equirect(path_or_array, *, face_size: int = 256,
 # Presets and the one entry point
 # ----------------------------------------------------------------------------------------------
 
-# name -> (file in profiles/environments/, what it shows). Licences: profiles/environments/README.md
-_PRESETS: dict[str, tuple[str, str]] = {
+# name -> (file in profiles/environments/, what it shows, turn, stops). Licences: profiles/environments/README.md.
+# The turn (yaw, pitch) in degrees places the room so that its key light lies where a flat print
+# reflects it to a viewer in front of the screen (see :func:`_turned_equirect` and the README there):
+# the mirror direction of a print on the screen plane seen from an eye at (x, y, 500) mm points back
+# at the eye, so a light must be in the +z hemisphere within ~20 degrees of the viewing axis, just
+# behind and above the viewer's head, with a dark part of the room beside it. The last number is an
+# exposure in stops on top of the +z-hemisphere normalisation (HEMISPHERE_MEAN_TARGET): how much
+# brighter the room's key light is than the auto exposure's middle grey assumes.
+_PRESETS: dict[str, tuple[str, str, tuple[float, float], float]] = {
     "studio": ("studio_small_03_1k.hdr",
                "photo studio: large octagonal softbox, round ceiling softbox, white cyclorama, "
-               "black curtains (Poly Haven studio_small_03, CC0)"),
+               "black curtains (Poly Haven studio_small_03, CC0)", (60.0, -30.0), 0.0),
     "studio_bulbs": ("studio.exr",
                      "the same kind of studio lit by bare bulb lamps: small, hard highlights "
-                     "(Blender studio light by Greg Zaal, CC0)"),
+                     "(Blender studio light by Greg Zaal, CC0)", (75.0, -30.0), 0.0),
     "office": ("interior.exr",
                "room interior with a large curtained daylight window, desk and warm ceiling "
-               "spots (a hotel room; Blender studio light by Greg Zaal, CC0)"),
+               "spots (a hotel room; Blender studio light by Greg Zaal, CC0)", (15.0, -20.0), 1.0),
     "overcast": ("courtyard.exr",
                  "outdoor daylight in shade: covered courtyard, bright sky opening, no sun disc "
-                 "in view (Blender studio light by Greg Zaal, CC0)"),
+                 "in view (Blender studio light by Greg Zaal, CC0)", (-60.0, 10.0), 1.0),
 }
+
+
+def _turned_equirect(rgb: np.ndarray, yaw_deg: float, pitch_deg: float) -> np.ndarray:
+    """The H×W×3 equirect ``rgb`` with its room turned: what the file shows in direction d appears in
+    direction R d, R = R_x(pitch) R_y(yaw) (screen frame; yaw > 0 turns +z towards +x, pitch > 0
+    turns +z towards +y). Bilinear resampling (``_equirect_bilinear``) at every pixel centre; a yaw
+    alone that is a whole number of pixel columns is an exact roll. (0, 0): ``rgb`` itself."""
+    if yaw_deg == 0 and pitch_deg == 0:
+        return rgb
+    height, width = rgb.shape[:2]
+    shift = yaw_deg / 360.0 * width
+    if pitch_deg == 0 and float(shift).is_integer():
+        return np.roll(rgb, -int(shift), axis=1)  # column u shows what column u + yaw/360 showed
+    latitude, _, _ = _equirect_rows(height)
+    phi = 2 * np.pi * ((np.arange(width) + 0.5) / width - 0.5)
+    cos_lat = np.cos(latitude)[:, None]
+    d = np.stack(np.broadcast_arrays(-cos_lat * np.sin(phi)[None], np.sin(latitude)[:, None],
+                                     cos_lat * np.cos(phi)[None]), axis=-1)
+    y, p = np.radians(yaw_deg), np.radians(pitch_deg)
+    rot_y = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
+    rot_x = np.array([[1, 0, 0], [0, np.cos(p), np.sin(p)], [0, -np.sin(p), np.cos(p)]])
+    source = d @ (rot_x @ rot_y)          # R^T d for each row vector d
+    u, v = _direction_to_equirect_uv(source)
+    return _equirect_bilinear(rgb, u, v).astype(np.float32)
 
 
 def preset_names() -> tuple[str, ...]:
@@ -1198,6 +1229,16 @@ def preset_names() -> tuple[str, ...]:
 def preset_description(name: str) -> str:
     """One line saying what preset ``name`` shows and where it comes from."""
     return _PRESETS[_check_preset(name)][1]
+
+
+def preset_turn(name: str) -> tuple[float, float]:
+    """(yaw, pitch) in degrees by which preset ``name``'s room is turned (:func:`_turned_equirect`)."""
+    return _PRESETS[_check_preset(name)][2]
+
+
+def preset_stops(name: str) -> float:
+    """Exposure of preset ``name`` in stops above the +z-hemisphere normalisation."""
+    return _PRESETS[_check_preset(name)][3]
 
 
 def _check_preset(name: str) -> str:
@@ -1219,10 +1260,19 @@ def environment_from_preset(name: str, *, face_size: int = 256) -> Environment:
 
 @functools.lru_cache(maxsize=16)
 def _preset_cached(name: str, face_size: int) -> Environment:
-    filename, description = _PRESETS[name]
-    environment = environment_from_equirect(profiles_dir() / "environments" / filename,
-                                            face_size=face_size)
-    return replace(environment, source=f"preset {name} ({description}): {environment.source}")
+    from inkproof.io.images import read_image_float
+
+    filename, description, (yaw, pitch), stops = _PRESETS[name]
+    path = profiles_dir() / "environments" / filename
+    if yaw == 0 and pitch == 0 and stops == 0:
+        environment = environment_from_equirect(path, face_size=face_size)
+        return replace(environment, source=f"preset {name} ({description}): {environment.source}")
+    radiance = _turned_equirect(np.maximum(np.asarray(read_image_float(path), np.float32)[..., :3], 0), yaw, pitch)
+    exposure = HEMISPHERE_MEAN_TARGET / _hemisphere_mean_luminance(radiance) * 2.0 ** stops
+    environment = environment_from_equirect(radiance, face_size=face_size, exposure=exposure)
+    return replace(environment, source=f"preset {name} ({description}): {filename} turned yaw {yaw:g}°, "
+                                       f"pitch {pitch:g}°, +z hemisphere mean luminance -> "
+                                       f"{HEMISPHERE_MEAN_TARGET} x 2^{stops:g}: {environment.source}")
 
 
 ENVIRONMENT_FILE_SUFFIXES = (".hdr", ".exr")
