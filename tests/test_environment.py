@@ -444,11 +444,13 @@ class TestPresets:
         env = environment_from_preset(name, face_size=32)
         assert all(np.isfinite(level).all() and (level >= 0).all() for level in env.levels)
         assert _luminance(env.light.rgb_linear) > 0
-        # Solid-angle mean luminance over the +z hemisphere (texels with z > 0): ~0.18.
+        # Solid-angle mean luminance over the +z hemisphere (texels with z > 0): ~0.18, times the
+        # preset's exposure in stops (docs/model.md §6.2).
+        from inkproof.gloss.environment import preset_stops
         d = cube_texel_directions(32)
         w = cube_texel_solid_angles(32) * (d[..., 2] > 0)
         mean = (_luminance(env.levels[0]) * w).sum() / w.sum()
-        assert mean == pytest.approx(HEMISPHERE_MEAN_TARGET, rel=0.1)
+        assert mean == pytest.approx(HEMISPHERE_MEAN_TARGET * 2.0 ** preset_stops(name), rel=0.1)
         assert name in env.source
 
     def test_preset_is_cached_per_name_and_size(self):
