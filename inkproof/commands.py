@@ -319,7 +319,7 @@ def examples_dir() -> Path:
 
 def demo(output: str, *, stdout) -> int:
     """Render the example card from a left, centre and right head position (webcam frames with a face),
-    and a side-by-side of the hue-preserving clamp against plain clipping (the centre head, ``studio``
+    the same three heads in the ``studio`` preset, and a side-by-side of the hue-preserving clamp against plain clipping (the centre head, ``studio``
     preset), printing how many metal pixels the two differ at and by how much hue."""
     from inkproof import render
     from inkproof.io import read_job
@@ -339,6 +339,11 @@ def demo(output: str, *, stdout) -> int:
         setup = view_setup({**opts, "webcam": str(ex / "frames" / frame)}, face_size=size)
         target = out / f"card-head-{side}.png"
         render_to_file(static, setup, target, bits=8, extra={"webcam": f"examples/frames/{frame}"})
+        written.append((target, setup))
+    for side, (_, head) in zip(("left", "centre", "right"), list(written)):  # the same heads in the studio
+        setup = view_setup({**opts, "env": "studio", "eye": head.eye_mm}, face_size=size)
+        target = out / f"card-studio-{side}.png"
+        render_to_file(static, setup, target, bits=8, extra={"env_option": "studio", "eye_from": f"webcam-head-{side}.jpg"})
         written.append((target, setup))
     # hue-preserving vs clipping, same view: the centre head in the studio preset, whose softbox is
     # above display white in the panel's reflection (a clipped 8-bit webcam frame has no such light)

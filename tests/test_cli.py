@@ -156,9 +156,14 @@ def test_demo_renders_three_head_positions_and_the_clamp_comparison(tmp_path, fr
     assert code == 0, err
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["card-clamp-hue-vs-clip.png", "card-head-centre.png", "card-head-left.png",
-                     "card-head-right.png"]
-    eyes = {n: read_settings(tmp_path / n)["eye_mm"][0] for n in names if "head" in n}
+                     "card-head-right.png", "card-studio-centre.png", "card-studio-left.png", "card-studio-right.png"]
+    eyes = {n: read_settings(tmp_path / n)["eye_mm"][0] for n in names if "head" in n or "studio" in n}
     assert eyes["card-head-left.png"] < eyes["card-head-centre.png"] < eyes["card-head-right.png"]
+    for side in ("left", "centre", "right"):  # the studio pictures are seen from the tracked heads
+        assert eyes[f"card-studio-{side}.png"] == eyes[f"card-head-{side}.png"]
+    # the hue clamp engages on the studio softbox: the two halves differ (docs/model.md §9.2)
+    m = re.search(r"card-clamp-hue-vs-clip.png: .*: ([\d.]+) % of the metal pixels differ, hue up to ([\d.]+)°", out)
+    assert m and float(m.group(1)) > 20 and float(m.group(2)) > 3, out
 
 
 def test_doctor_lists_every_backend():

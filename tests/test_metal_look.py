@@ -73,3 +73,25 @@ def test_turned_equirect_roll_equals_resampling_and_turns_plus_z_towards_plus_x(
     want = np.array([np.sin(np.radians(30)) * np.cos(np.radians(20)), np.sin(np.radians(20)),
                      np.cos(np.radians(30)) * np.cos(np.radians(20))])
     assert np.degrees(np.arccos(np.clip(d @ want, -1, 1))) < 8.0  # one light-grid block is ~9°
+
+
+#: The README's eyes (mm): the demo's three tracked heads, the default viewer, ``--eye -150,80,500``.
+README_EYES_MM = ((-149.3, 140.8, 646.6), HEAD_CENTRE_MM, HEAD_RIGHT_MM, (0.0, 0.0, 500.0), (-150.0, 80.0, 500.0))
+
+
+@pytest.mark.parametrize("preset", ["studio", "studio_bulbs", "office", "overcast"])
+def test_every_preset_shows_the_panel_a_highlight_and_a_dark_reflection_in_one_view(card, preset):
+    """The gold panel's L* spread (p98 − p2 of its pixels) within one view from the README's eyes:
+    matte paint has ~2 (main before the presets were turned: 2.2 for studio from every eye)."""
+    from inkproof.color import icc
+
+    env = envmod.environment_from_preset(preset, face_size=render.face_size_for(card.gloss))
+    xyz_from_rgb = np.linalg.inv(icc.display_from_xyz_d50("sRGB")).astype(np.float32)
+    spreads = []
+    for eye in README_EYES_MM:
+        shown = render.finish(card, render.render_view(card, env, eye)).reshape(-1, 3)[_panel(card)]
+        lightness = icc.xyz_to_lab(icc.transfer_decode(shown, "sRGB") @ xyz_from_rgb.T)[:, 0]
+        lo, hi = np.percentile(lightness, [2, 98])
+        spreads.append(hi - lo)
+    # benchmarks/metal_look.py: the best README view 14-26 L* per preset; bound 10
+    assert max(spreads) >= 10.0, f"{preset}: panel L* spread per view {np.round(spreads, 1)}"

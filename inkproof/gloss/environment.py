@@ -1197,26 +1197,28 @@ _PRESETS: dict[str, tuple[str, str, tuple[float, float], float]] = {
 }
 
 
-def _turned_equirect(rgb: np.ndarray, yaw_deg: float, pitch_deg: float) -> np.ndarray:
+def _turned_equirect(rgb: np.ndarray, yaw_deg: float, pitch_deg: float, roll_deg: float = 0.0) -> np.ndarray:
     """The H×W×3 equirect ``rgb`` with its room turned: what the file shows in direction d appears in
-    direction R d, R = R_x(pitch) R_y(yaw) (screen frame; yaw > 0 turns +z towards +x, pitch > 0
-    turns +z towards +y). Bilinear resampling (``_equirect_bilinear``) at every pixel centre; a yaw
-    alone that is a whole number of pixel columns is an exact roll. (0, 0): ``rgb`` itself."""
-    if yaw_deg == 0 and pitch_deg == 0:
+    direction R d, R = R_z(roll) R_x(pitch) R_y(yaw) (screen frame; yaw > 0 turns +z towards +x,
+    pitch > 0 turns +z towards +y, roll > 0 turns +x towards +y). Bilinear resampling
+    (``_equirect_bilinear``) at every pixel centre; a yaw alone that is a whole number of pixel
+    columns is an exact roll of the columns. No turn: ``rgb`` itself."""
+    if yaw_deg == 0 and pitch_deg == 0 and roll_deg == 0:
         return rgb
     height, width = rgb.shape[:2]
     shift = yaw_deg / 360.0 * width
-    if pitch_deg == 0 and float(shift).is_integer():
+    if pitch_deg == 0 and roll_deg == 0 and float(shift).is_integer():
         return np.roll(rgb, -int(shift), axis=1)  # column u shows what column u + yaw/360 showed
     latitude, _, _ = _equirect_rows(height)
     phi = 2 * np.pi * ((np.arange(width) + 0.5) / width - 0.5)
     cos_lat = np.cos(latitude)[:, None]
     d = np.stack(np.broadcast_arrays(-cos_lat * np.sin(phi)[None], np.sin(latitude)[:, None],
                                      cos_lat * np.cos(phi)[None]), axis=-1)
-    y, p = np.radians(yaw_deg), np.radians(pitch_deg)
+    y, p, r = np.radians(yaw_deg), np.radians(pitch_deg), np.radians(roll_deg)
     rot_y = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
     rot_x = np.array([[1, 0, 0], [0, np.cos(p), np.sin(p)], [0, -np.sin(p), np.cos(p)]])
-    source = d @ (rot_x @ rot_y)          # R^T d for each row vector d
+    rot_z = np.array([[np.cos(r), -np.sin(r), 0], [np.sin(r), np.cos(r), 0], [0, 0, 1]])
+    source = d @ (rot_z @ rot_x @ rot_y)  # R^T d for each row vector d
     u, v = _direction_to_equirect_uv(source)
     return _equirect_bilinear(rgb, u, v).astype(np.float32)
 
