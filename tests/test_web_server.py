@@ -348,10 +348,10 @@ def test_a_preset_environment_is_its_level_0_cube_with_the_light(srv):
 
 def test_an_uploaded_hdr_decodes_in_memory_to_the_preset_it_came_from(srv):
     face = srv.scene()["face_size"]
-    data = (ROOT / "profiles" / "environments" / "studio_small_03_1k.hdr").read_bytes()
-    status, headers, body = request(srv, "POST", "/api/environment", body=data, headers={"X-Filename": "my.hdr"})
+    path = ROOT / "profiles" / "environments" / "studio_small_03_1k.hdr"
+    status, headers, body = request(srv, "POST", "/api/environment", body=path.read_bytes(), headers={"X-Filename": "my.hdr"})
     assert status == 200
-    preset = envmod.load_environment("studio", face_size=face)
+    preset = envmod.load_environment(str(path), face_size=face)  # the file as read from disk (the preset turns it)
     np.testing.assert_allclose(f16(body, (6, face, face, 4))[..., :3], preset.levels[0], rtol=F16_RTOL, atol=F16_ATOL)
     assert json.loads(headers["X-Inkproof-Light"])["direction"] == pytest.approx(preset.light.direction.tolist())
     status, _, body = request(srv, "POST", "/api/environment", body=b"#?RADIANCE\nnot really\n")

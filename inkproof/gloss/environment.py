@@ -1174,26 +1174,26 @@ def environment_from_equirect(path_or_array, *, face_size: int = 256,
 # ----------------------------------------------------------------------------------------------
 
 # name -> (file in profiles/environments/, what it shows, turn, stops). Licences: profiles/environments/README.md.
-# The turn (yaw, pitch) in degrees places the room so that its key light lies where a flat print
+# The turn (yaw, pitch, roll) in degrees places the room so that its key light lies where a flat print
 # reflects it to a viewer in front of the screen (see :func:`_turned_equirect` and the README there):
 # the mirror direction of a print on the screen plane seen from an eye at (x, y, 500) mm points back
 # at the eye, so a light must be in the +z hemisphere within ~20 degrees of the viewing axis, just
 # behind and above the viewer's head, with a dark part of the room beside it. The last number is an
 # exposure in stops on top of the +z-hemisphere normalisation (HEMISPHERE_MEAN_TARGET): how much
 # brighter the room's key light is than the auto exposure's middle grey assumes.
-_PRESETS: dict[str, tuple[str, str, tuple[float, float], float]] = {
+_PRESETS: dict[str, tuple[str, str, tuple[float, float, float], float]] = {
     "studio": ("studio_small_03_1k.hdr",
                "photo studio: large octagonal softbox, round ceiling softbox, white cyclorama, "
-               "black curtains (Poly Haven studio_small_03, CC0)", (60.0, -30.0), 0.0),
+               "black curtains (Poly Haven studio_small_03, CC0)", (75.0, -30.0, -40.0), 0.0),
     "studio_bulbs": ("studio.exr",
                      "the same kind of studio lit by bare bulb lamps: small, hard highlights "
-                     "(Blender studio light by Greg Zaal, CC0)", (75.0, -30.0), 0.0),
+                     "(Blender studio light by Greg Zaal, CC0)", (82.5, -30.0, 0.0), 0.0),
     "office": ("interior.exr",
                "room interior with a large curtained daylight window, desk and warm ceiling "
-               "spots (a hotel room; Blender studio light by Greg Zaal, CC0)", (15.0, -20.0), 1.0),
+               "spots (a hotel room; Blender studio light by Greg Zaal, CC0)", (7.5, -15.0, 20.0), 1.0),
     "overcast": ("courtyard.exr",
                  "outdoor daylight in shade: covered courtyard, bright sky opening, no sun disc "
-                 "in view (Blender studio light by Greg Zaal, CC0)", (-60.0, 10.0), 1.0),
+                 "in view (Blender studio light by Greg Zaal, CC0)", (-60.0, 10.0, 0.0), 1.0),
 }
 
 
@@ -1233,8 +1233,8 @@ def preset_description(name: str) -> str:
     return _PRESETS[_check_preset(name)][1]
 
 
-def preset_turn(name: str) -> tuple[float, float]:
-    """(yaw, pitch) in degrees by which preset ``name``'s room is turned (:func:`_turned_equirect`)."""
+def preset_turn(name: str) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) in degrees by which preset ``name``'s room is turned (:func:`_turned_equirect`)."""
     return _PRESETS[_check_preset(name)][2]
 
 
@@ -1264,16 +1264,17 @@ def environment_from_preset(name: str, *, face_size: int = 256) -> Environment:
 def _preset_cached(name: str, face_size: int) -> Environment:
     from inkproof.io.images import read_image_float
 
-    filename, description, (yaw, pitch), stops = _PRESETS[name]
+    filename, description, (yaw, pitch, roll), stops = _PRESETS[name]
     path = profiles_dir() / "environments" / filename
-    if yaw == 0 and pitch == 0 and stops == 0:
+    if yaw == 0 and pitch == 0 and roll == 0 and stops == 0:
         environment = environment_from_equirect(path, face_size=face_size)
         return replace(environment, source=f"preset {name} ({description}): {environment.source}")
-    radiance = _turned_equirect(np.maximum(np.asarray(read_image_float(path), np.float32)[..., :3], 0), yaw, pitch)
+    radiance = np.maximum(np.asarray(read_image_float(path), np.float32)[..., :3], 0)
+    radiance = _turned_equirect(radiance, yaw, pitch, roll)
     exposure = HEMISPHERE_MEAN_TARGET / _hemisphere_mean_luminance(radiance) * 2.0 ** stops
     environment = environment_from_equirect(radiance, face_size=face_size, exposure=exposure)
     return replace(environment, source=f"preset {name} ({description}): {filename} turned yaw {yaw:g}°, "
-                                       f"pitch {pitch:g}°, +z hemisphere mean luminance -> "
+                                       f"pitch {pitch:g}°, roll {roll:g}°, +z hemisphere mean luminance -> "
                                        f"{HEMISPHERE_MEAN_TARGET} x 2^{stops:g}: {environment.source}")
 
 

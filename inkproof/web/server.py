@@ -159,7 +159,9 @@ class ViewServer:
         self._base_job = job
         self._normals = normals
         self._frozen = frame
-        self.settings = render_settings(opts)
+        # the page has no bloom pass yet (docs/model.md §9.1): its proofs and their Python reference
+        # are made without it, so that what is saved is what is shown
+        self.settings = dataclasses.replace(render_settings(opts), bloom=0.0)
         self._library = InkLibrary.load(self.settings.ink_files)
         self._library.resolve(job.names, source=job.source)  # unknown inks: InkError before serving
         self._overrides: dict[str, dict] = {}
