@@ -80,3 +80,30 @@ def test_cli_rejects_a_bloom_outside_0_1_with_exit_2(tmp_path):
     out = tmp_path / "p.png"
     code = main(["proof", "examples/card.tif", "-o", str(out), "--bloom", "2"], stdout=io.StringIO(), stderr=err)
     assert code == 2 and "--bloom" in err.getvalue() and not out.exists()
+
+
+def _proof_settings(tmp_path, **changes):
+    from inkproof import commands
+    from inkproof.cli import PROOF_DEFAULTS
+    from inkproof.output import read_settings
+
+    out = tmp_path / "card.png"
+    opts = {**PROOF_DEFAULTS, "env": "studio", "eye": (1.1, 139.0, 615.8), **changes}
+    done = commands.proof_page("examples/card.tif", out, opts)
+    return done, read_settings(out)
+
+
+def test_a_page_that_fits_is_proofed_whole_so_the_bloom_applies(tmp_path):
+    done, settings = _proof_settings(tmp_path)
+    assert done.bands is None and settings["bloom"] == 0.5 and "streamed" not in settings
+
+
+def test_a_banded_proof_is_made_without_bloom_and_says_so(tmp_path, monkeypatch):
+    from inkproof import commands
+
+    monkeypatch.setattr(commands, "BLOOM_WHOLE_PAGE_PX", 0)  # as for a page over the limit
+    done, settings = _proof_settings(tmp_path)
+    assert done.bands is not None and settings["streamed"] is True
+    assert str(settings["bloom"]).startswith("0 (banded")
+    _, off = _proof_settings(tmp_path, bloom=0.0)             # --bloom 0: banded, as before bloom
+    assert off["bloom"] == 0.0 and off["streamed"] is True

@@ -16,6 +16,8 @@ from inkproof.io import read_job
 #: The demo's tracked heads (examples/frames/webcam-head-centre.jpg, -right.jpg), mm.
 HEAD_CENTRE_MM = (1.1, 139.0, 615.8)
 HEAD_RIGHT_MM = (152.4, 139.2, 570.6)
+#: The README's eyes (mm): the demo's three tracked heads, the default viewer, ``--eye -150,80,500``.
+README_EYES_MM = ((-149.3, 140.8, 646.6), HEAD_CENTRE_MM, HEAD_RIGHT_MM, (0.0, 0.0, 500.0), (-150.0, 80.0, 500.0))
 
 
 @pytest.fixture(scope="module")
@@ -32,13 +34,13 @@ def _panel(static):
 def test_hue_and_clip_clamps_differ_on_the_example_card_under_every_preset(card, preset):
     env = envmod.environment_from_preset(preset, face_size=render.face_size_for(card.gloss))
     best = (0.0, 0.0)
-    for eye in (HEAD_CENTRE_MM, HEAD_RIGHT_MM):
+    for eye in README_EYES_MM:  # the view where the preset's light is reflected
         rgb = render.render_view(card, env, eye)
         hue = render.finish(card, rgb)
         clip = render.finish(replace(card, settings=replace(card.settings, clamp="clip")), rgb)
         best = max(best, clamp_difference(hue, clip, _panel(card)))
     share, dhue = best
-    # measured 0.52-0.81 of the panel, 6-12 degrees (docs/model.md §9.2); bounds well inside
+    # measured 0.32-0.87 of the panel, 4.7-28 degrees (docs/model.md §9.2)
     assert share >= 0.2, f"{preset}: only {100 * share:.1f} % of the panel differs"
     assert dhue >= 3.0, f"{preset}: hue differs by at most {dhue:.2f}°"
 
@@ -75,9 +77,6 @@ def test_turned_equirect_roll_equals_resampling_and_turns_plus_z_towards_plus_x(
     assert np.degrees(np.arccos(np.clip(d @ want, -1, 1))) < 8.0  # one light-grid block is ~9°
 
 
-#: The README's eyes (mm): the demo's three tracked heads, the default viewer, ``--eye -150,80,500``.
-README_EYES_MM = ((-149.3, 140.8, 646.6), HEAD_CENTRE_MM, HEAD_RIGHT_MM, (0.0, 0.0, 500.0), (-150.0, 80.0, 500.0))
-
 
 @pytest.mark.parametrize("preset", ["studio", "studio_bulbs", "office", "overcast"])
 def test_every_preset_shows_the_panel_a_highlight_and_a_dark_reflection_in_one_view(card, preset):
@@ -95,3 +94,11 @@ def test_every_preset_shows_the_panel_a_highlight_and_a_dark_reflection_in_one_v
         spreads.append(hi - lo)
     # benchmarks/metal_look.py: the best README view 14-26 L* per preset; bound 10
     assert max(spreads) >= 10.0, f"{preset}: panel L* spread per view {np.round(spreads, 1)}"
+
+
+def test_turned_equirect_roll_turns_plus_x_towards_plus_y():
+    spot = np.zeros((64, 128, 3), np.float32)
+    spot[31:33, 31:33] = 100.0                                 # a lamp at +x (u = 1/4, the horizon)
+    env = envmod.environment_from_equirect(envmod._turned_equirect(spot, 0.0, 0.0, 90.0), face_size=32,
+                                           exposure=1.0)
+    assert env.light.direction[1] >= 0.93  # overhead: the light grid's top band (centre sin 15/16)

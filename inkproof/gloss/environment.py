@@ -1190,10 +1190,10 @@ _PRESETS: dict[str, tuple[str, str, tuple[float, float, float], float]] = {
                      "(Blender studio light by Greg Zaal, CC0)", (82.5, -30.0, 0.0), 0.0),
     "office": ("interior.exr",
                "room interior with a large curtained daylight window, desk and warm ceiling "
-               "spots (a hotel room; Blender studio light by Greg Zaal, CC0)", (7.5, -15.0, 20.0), 1.0),
+               "spots (a hotel room; Blender studio light by Greg Zaal, CC0)", (15.0, -20.0, 0.0), 1.0),
     "overcast": ("courtyard.exr",
                  "outdoor daylight in shade: covered courtyard, bright sky opening, no sun disc "
-                 "in view (Blender studio light by Greg Zaal, CC0)", (-60.0, 10.0, 0.0), 1.0),
+                 "in view (Blender studio light by Greg Zaal, CC0)", (-15.0, -20.0, 0.0), 2.0),
 }
 
 
