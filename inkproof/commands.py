@@ -126,7 +126,8 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     page, and spot-free pixels take the device link (``--precision``), so it is also the faster path
     (an A5 page at 300 dpi: 0.28 s against 0.54 s whole, ``benchmarks/jobs_throughput.py``). Proofed
     whole: other jobs (tiled or rotated TIFFs, plate sets, RIP plates), ``--normal-map`` (relief
-    needs the page), ``--stream never``. ``--stream always`` refuses a job that cannot be banded
+    needs the page), ``--stream never``, and with ``--bloom`` > 0 a page of at most
+    ``BLOOM_WHOLE_PAGE_PX`` (the glare spreads across bands; a larger page streams without it). ``--stream always`` refuses a job that cannot be banded
     instead of holding it whole. ``progress(band, bands)``: after each band, as ``stream_proof``."""
     from inkproof import stream
 

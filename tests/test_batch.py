@@ -73,8 +73,9 @@ def test_batch_proofs_each_page_as_proof_does_banded_with_the_same_pixels(tmp_pa
     src = tmp_path / "card.tif"
     shutil.copy(examples_dir / "card.tif", src)
     single, out = tmp_path / "single.png", tmp_path / "out"
-    assert run("proof", str(src), "--env", "studio", "-o", str(single))[0] == 0
-    assert run("batch", str(src), "-o", str(out), "--env", "studio", "--jobs", "1")[0] == 0
+    # --bloom 0: banded (with bloom this small page is proofed whole, docs/model.md §9.1)
+    assert run("proof", str(src), "--env", "studio", "--bloom", "0", "-o", str(single))[0] == 0
+    assert run("batch", str(src), "-o", str(out), "--env", "studio", "--bloom", "0", "--jobs", "1")[0] == 0
     a, b = np.asarray(Image.open(single)), np.asarray(Image.open(out / "card.png"))
     assert np.array_equal(a, b)
     batch_settings, proof_settings = read_settings(out / "card.png"), read_settings(single)

@@ -4,6 +4,8 @@ import os
 import re
 import shutil
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import tifffile
@@ -37,10 +39,11 @@ def _env(n):
 
 
 def whole_page(job_path, out, *, bits=8, eye=EYE, settings=render.RenderSettings(), read=None):
-    """What ``commands.render_to_file`` writes for a job (the reference path); ``read``: ``read_job``
-    options (a PDF's dpi, page, engine)."""
+    """What ``commands.render_to_file`` writes for a job (the reference path) without bloom, as every
+    banded proof is made (docs/model.md §9.1); ``read``: ``read_job`` options (a PDF's dpi, page,
+    engine)."""
     job = read_job(job_path, **(read or {}))
-    static = render.prepare(job, settings)
+    static = render.prepare(job, replace(settings, bloom=0.0))
     env = _env(render.face_size_for(static.gloss))
     encoded = render.finish(static, render.render_view(static, env, eye))
     recorded = dict(static.provenance)
@@ -337,7 +340,9 @@ class TestCommandLine:
         from inkproof.cli import main
         from inkproof.output import read_settings
 
-        common = [str(gold_pdf), "--env", "studio", "--eye", "-60,30,450", "--dpi", "100", "--pdf-engine", engine]
+        # --bloom 0: a banded proof is made without bloom (docs/model.md §9.1), the whole page with it
+        common = [str(gold_pdf), "--env", "studio", "--eye", "-60,30,450", "--dpi", "100", "--pdf-engine", engine,
+                  "--bloom", "0"]
         whole, banded = tmp_path / "whole.png", tmp_path / "banded.png"
         for mode, target in (("never", whole), ("always", banded)):
             out, err = io.StringIO(), io.StringIO()
@@ -361,7 +366,7 @@ class TestCommandLine:
         from inkproof.cli import main
         from inkproof.output import read_settings
 
-        common = [str(gold_pdf), "--env", "studio", "--dpi", "100"]
+        common = [str(gold_pdf), "--env", "studio", "--dpi", "100", "--bloom", "0"]  # banded: no bloom
         runs = {"whole": ["--stream", "never"], "link": ["--stream", "always"],
                 "exact": ["--stream", "always", "--precision", "exact"]}
         pixels, settings = {}, {}
@@ -394,9 +399,13 @@ class TestCommandLine:
 
         for job in ([str(gold_pdf), "--dpi", "36", "--page", "2"], [str(examples_dir / "card.tif")]):
             target = tmp_path / "auto.png"
-            code, out, err = proof(*job, "-o", str(target))
+            code, out, err = proof(*job, "--bloom", "0", "-o", str(target))
             assert code == 0 and re.search(r" in \d+ bands?,", out), err
             assert read_settings(target)["streamed"] is True
+            # with bloom (the default) a page this small is proofed whole: the glare needs the page
+            code, out, err = proof(*job, "-o", str(target))
+            assert code == 0 and not re.search(r" in \d+ bands?,", out), err
+            assert "streamed" not in read_settings(target) and read_settings(target)["bloom"] == 0.5
         flat = np.zeros((650, 1004, 3), np.uint8)
         flat[...] = (255, 128, 128)
         cv2.imwrite(str(tmp_path / "flat.png"), flat)
