@@ -131,13 +131,17 @@ def chart(rows: list[dict], compare: list[dict] | None, path: Path, label: str) 
     then = table(compare) if compare else {}
     names = list(now)
     fig, ax = plt.subplots(figsize=(10, 4.8))
+    order = sorted({v for name in names for v, m in now[name] if m == "L_range"})
+    labelled: set[str] = set()
     for i, name in enumerate(names):
-        views = sorted({v for v, m in now[name] if m == "L_range" and not v.startswith("sweep")})
+        views = [v for v in order if (v, "L_range") in now[name]]
         for j, v in enumerate(views):
             x = i + (j - len(views) / 2) * 0.12
-            ax.plot([x], [now[name][(v, "L_range")]], "o", color=f"C{j}", label=v if i == 0 else None)
+            c = f"C{order.index(v)}"
+            ax.plot([x], [now[name][(v, "L_range")]], "o", color=c, label=None if v in labelled else v)
+            labelled.add(v)
             if name in then and (v, "L_range") in then[name]:
-                ax.plot([x], [then[name][(v, "L_range")]], "o", mfc="none", color=f"C{j}")
+                ax.plot([x], [then[name][(v, "L_range")]], "o", mfc="none", color=c)
         lo, hi = now[name].get(("sweep", "L_range_min")), now[name].get(("sweep", "L_range_max"))
         if lo is not None:
             ax.plot([i + 0.45, i + 0.45], [lo, hi], "-", color="k", lw=3, label="24-view sweep" if i == 0 else None)
