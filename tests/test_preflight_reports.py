@@ -178,7 +178,9 @@ class TestHtml:
         # the images: the gold of the proof and the red of the problem heatmap are on screen
         r, g, b = img[..., 0], img[..., 1], img[..., 2]
         assert np.count_nonzero((r > 180) & (g < 80) & (b < 80)) > 200, "problem heatmap not drawn"
-        assert np.count_nonzero((r > g + 15) & (g > b + 25) & (r > 80)) > 2000, "gold proof not drawn"
+        # gold: r > g > b (the diffuse proof ≈ (132, 117, 78); the studio views, now lit by its
+        # softbox, are lighter, with r − g down to ≈ 12)
+        assert np.count_nonzero((r > g + 10) & (g > b + 25) & (r > 80)) > 2000, "gold proof not drawn"
         if netlog.is_file():
             urls = re.findall(r'"url":"([^"]+)"', netlog.read_text(errors="replace"))
             # Chromium itself calls Google services (clock, accounts) even with the flags above; those
