@@ -50,11 +50,15 @@ plates, names and notes.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
@@ -71,7 +75,10 @@ __all__ = [
     "DEFAULT_DPI",
     "GS_TIMEOUT_S",
     "MAX_STREAM_PIXELS",
+    "MUPDF_MEMORY_MB",
     "MUPDF_STRIP_ROWS",
+    "PDF_TIMEOUT_S",
+    "WARNING_PREFIX",
     "Box",
     "Engine",
     "PdfPageBands",
@@ -82,6 +89,7 @@ __all__ = [
     "pdf_page_count",
     "pdf_page_shape",
     "read_pdf",
+    "reader_warnings",
 ]
 
 Engine = Literal["mupdf", "gs"]
@@ -89,9 +97,19 @@ Box = Literal["trim", "bleed", "media"]
 
 #: Proof raster resolution when none is asked for: the usual offset-print image resolution.
 DEFAULT_DPI = 300.0
-#: Wall-clock limit for one Ghostscript run (all selected pages). A4 at 300 dpi with a few spots
+#: Time limit of one rasteriser run: Ghostscript's (all selected pages, wall clock) and MuPDF's (per
+#: page: the worker's time from loading the page to its last strip). A4 at 300 dpi with a few spots
 #: takes about a second here; five minutes leaves room for heavy pages without hanging forever.
-GS_TIMEOUT_S = 300.0
+PDF_TIMEOUT_S = 300.0
+GS_TIMEOUT_S = PDF_TIMEOUT_S
+#: Address-space limit of the MuPDF worker process (MiB). MuPDF draws in strips, so the page size
+#: hardly matters (a B1 sheet at 300 dpi with spots peaks at ~0.2 GB in the worker); what needs room
+#: is decoded images and MuPDF's resource store (256 MB by default). 2 GiB is four times what a
+#: heavy page needs and stops a nested-XObject or decompression bomb long before the machine swaps.
+MUPDF_MEMORY_MB = 2048.0
+#: Notes that start with this are warnings a proof must show (stderr and its settings): the engine
+#: reported damage or objects it could not draw, so the page may be incomplete. ``reader_warnings``.
+WARNING_PREFIX = "warning: "
 #: Largest raster accepted (pixels per plate): A0 at 400 dpi is about 2.7e8. Beyond this a plate
 #: alone needs over a gigabyte as float32; ask for a lower dpi instead.
 MAX_PIXELS = 2**28
@@ -110,7 +128,7 @@ MUPDF_STRIP_ROWS = 32
 #: Pixels per band when the readers scan or assemble a page (≈ 1 Mpx, as ``inkproof.stream``'s).
 _SCAN_PX = 1 << 20
 _EOF_WINDOW = 1024
-_HEADER_WINDOW = 1024  # "%PDF-" may follow up to 1 KiB of junk (ISO 32000-1 Annex H.3 note)
+_HEADER_WINDOW = 1024
 _PT_PER_INCH = 72.0
 _BOX_NAMES = {"trim": "TrimBox", "bleed": "BleedBox", "media": "MediaBox"}
 _INTENT_PREFERENCE = ("GTS_PDFX", "GTS_PDFA1", "ISO_PDFE1")
@@ -195,6 +213,16 @@ def _mupdf():
         raise DeviceError(f"reading PDF files needs PyMuPDF, which is not installed; {_INSTALL_PYMUPDF}") \
             from None
     return mupdf
+
+
+def _mupdf_errors() -> tuple[type[BaseException], ...]:
+    """What PyMuPDF raises for a file it cannot read: MuPDF's errors (``FzErrorBase``: format,
+    syntax, limit, library, system …) and PyMuPDF's ``FileDataError`` (``EmptyFileError`` is one).
+    Anything else is a bug and is left to surface as one."""
+    import pymupdf
+    from pymupdf import mupdf
+
+    return (mupdf.FzErrorBase, pymupdf.FileDataError)
 
 
 def mupdf_version() -> str | None:
@@ -309,8 +337,13 @@ def _check_file(path: Path) -> None:
         raise InputError(f"cannot read ({e.strerror})", path) from None
     if size == 0:
         raise InputError("empty file (0 bytes), not a PDF", path)
-    if b"%PDF-" not in head:
+    if not head.startswith(b"%PDF-"):
+        # Readers may accept "%PDF-" after up to 1 KiB of junk (ISO 32000-1 Annex H.3 note), but
+        # Ghostscript then runs the file as PostScript — a program (issue #15, S1): refused.
         printable = head[:16].decode("latin-1").encode("unicode_escape").decode("ascii")
+        if head.startswith(b"%!") or b"%PDF-" in head:
+            raise InputError(f"not a PDF file: it does not start with %PDF- (starts with {printable!r}), "
+                             "so Ghostscript would run it as a PostScript program; PostScript is not read", path)
         raise InputError(f"not a PDF file (no %PDF- header; starts with {printable!r})", path)
     if b"%%EOF" not in tail:
         raise InputError(f"is a PDF, but truncated: no %%EOF marker at its end ({size} bytes)", path)
@@ -320,7 +353,7 @@ def _open(mupdf, path: Path):
     """Open a PDF with MuPDF; (document, pdf_document, warnings-so-far)."""
     try:
         doc = mupdf.FzDocument(str(path))
-    except Exception as e:  # MuPDF raises FzErrorBase subclasses; each becomes one line
+    except _mupdf_errors() as e:  # MuPDF's FzErrorBase subclasses; each becomes one line
         raise InputError(f"damaged PDF ({_mupdf_message(e)})", path) from None
     pdf = mupdf.pdf_specifics(doc)
     if not pdf.m_internal:
@@ -368,7 +401,7 @@ def _output_intent(mupdf, pdf, path: Path, notes: list[str]) -> tuple[bytes | No
         return None, None
     try:
         data = bytes(mupdf.pdf_load_stream(stream).fz_buffer_extract())
-    except Exception as e:
+    except _mupdf_errors() as e:
         notes.append(f"output intent profile unreadable ({_mupdf_message(e)}): ignored")
         return None, None
     from inkproof.color.icc import profile_description  # LittleCMS lives in inkproof.color.icc
@@ -415,7 +448,7 @@ def _read_structure(path: Path, pages, box: Box) -> _DocInfo:
         doc, pdf = _open(mupdf, path)
         try:
             n_pages = mupdf.fz_count_pages(doc)
-        except Exception as e:
+        except _mupdf_errors() as e:
             raise InputError(f"damaged PDF ({_mupdf_message(e)})", path) from None
         if n_pages < 1:
             raise InputError("the PDF has no pages", path)
@@ -430,11 +463,12 @@ def _read_structure(path: Path, pages, box: Box) -> _DocInfo:
             icc, description = _output_intent(mupdf, pdf, path, notes)
         except InputError:
             raise
-        except Exception as e:
+        except _mupdf_errors() as e:
             raise InputError(f"damaged PDF ({_mupdf_message(e)})", path) from None
         if mupdf.pdf_was_repaired(pdf):
-            notes.append("the PDF's cross-reference table is damaged; MuPDF rebuilt it")
-    notes.extend(f"MuPDF: {w[:160]}" for w in warnings[:5])
+            notes.append(f"{WARNING_PREFIX}the PDF is damaged (its cross-reference table was rebuilt by "
+                         "MuPDF): objects may be missing")
+    notes.extend(_warning_notes(warnings))
     return _DocInfo(n_pages, tuple(infos), icc, description, tuple(notes))
 
 
@@ -447,7 +481,7 @@ def pdf_page_count(path: str | Path) -> int:
         doc, _ = _open(mupdf, path)
         try:
             return int(mupdf.fz_count_pages(doc))
-        except Exception as e:
+        except _mupdf_errors() as e:
             raise InputError(f"damaged PDF ({_mupdf_message(e)})", path) from None
 
 
@@ -495,7 +529,7 @@ def _page_notes(page: _PageInfo, doc: _DocInfo, box: Box, engine_note: str, note
     for name in unpainted:
         page_notes.append(f"spot ink {name!r} is declared on page {page.number} but prints nothing in "
                           f"the {_BOX_NAMES[box]}: no plate")
-    return tuple(page_notes + list(doc.notes) + notes)
+    return tuple(dict.fromkeys(page_notes + list(doc.notes) + notes))  # the worker re-reports repairs
 
 
 def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo, dpi: float,
@@ -541,8 +575,131 @@ def _rows_per_band(strip_rows: int, width: int, max_px: int) -> int:
 # Engine: MuPDF
 
 
+class _MupdfWorker:
+    """MuPDF drawing in a child process (``inkproof/io/_mupdf_worker.py``) under a time and a memory
+    limit: a page that would run for ever or grow without bound (nested form XObjects, a
+    decompression bomb) becomes one ``InputError`` naming the file, and the caller's process is
+    untouched.
+
+    The child's address space is capped with ``RLIMIT_AS`` at ``memory_mb`` MiB, so MuPDF's
+    allocations fail there (a MuPDF error or ``MemoryError``, reported back) instead of the machine
+    swapping. Time: each page has ``timeout`` seconds of the child's work — the time the parent
+    spends waiting on it, from loading the page through its last band (time spent by the caller
+    between bands does not count); when it runs out the child is killed. One child serves every
+    page of one read; requests and replies go over its stdin and stdout.
+    """
+
+    def __init__(self, path: Path, timeout: float, memory_mb: float):
+        self.path, self.timeout, self.memory_mb = path, float(timeout), float(memory_mb)
+        self.page = 0
+        self._left = self.timeout
+        self._buffer = bytearray()
+        self._errors = tempfile.TemporaryFile()
+        worker = Path(__file__).with_name("_mupdf_worker.py")
+        limit = int(self.memory_mb * 2**20)
+        try:
+            self._proc = subprocess.Popen([sys.executable, "-P", str(worker), str(path), str(limit)],
+                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._errors)
+        except OSError as e:
+            self._errors.close()
+            raise DeviceError(f"cannot start the MuPDF worker process ({e.strerror})") from None
+
+    def start_page(self, number: int) -> None:
+        """Give page ``number`` a fresh time budget."""
+        self.page, self._left = number, self.timeout
+
+    def request(self, message: dict) -> tuple[dict, bytes]:
+        """Send one request; its reply and payload (``InputError`` for the child's failures)."""
+        if self._proc is None:
+            raise RuntimeError("the MuPDF worker is closed")
+        try:
+            self._proc.stdin.write(json.dumps(message).encode() + b"\n")
+            self._proc.stdin.flush()
+        except BrokenPipeError:
+            self._died()
+        reply = json.loads(self._read_line())
+        if "error" in reply:
+            self.close()
+            if reply.get("kind") == "memory":
+                raise self._out_of_memory()
+            raise InputError(f"page {self.page} cannot be rendered ({reply['error']})", self.path)
+        payload = self._read_exact(int(reply.get("bytes", 0)))
+        return reply, payload
+
+    def _out_of_memory(self) -> InputError:
+        return InputError(f"MuPDF needed more than {self.memory_mb:g} MiB for page {self.page} (the memory "
+                          "limit, --pdf-memory); try a lower --dpi, or the gs engine", self.path)
+
+    def _wait_readable(self) -> None:
+        import select
+
+        fd = self._proc.stdout.fileno()
+        t0 = time.monotonic()
+        ready, _, _ = select.select([fd], [], [], max(0.0, self._left))
+        self._left -= time.monotonic() - t0
+        if not ready:
+            self.close(kill=True)
+            raise InputError(f"MuPDF did not finish page {self.page} within {self.timeout:g} s (the time "
+                             "limit, --pdf-timeout); try a lower --dpi, or the gs engine", self.path)
+
+    def _fill(self) -> None:
+        self._wait_readable()
+        chunk = os.read(self._proc.stdout.fileno(), 1 << 20)
+        if not chunk:
+            self._died()
+        self._buffer += chunk
+
+    def _read_line(self) -> bytes:
+        while (end := self._buffer.find(b"\n")) < 0:
+            self._fill()
+        line = bytes(self._buffer[:end])
+        del self._buffer[: end + 1]
+        return line
+
+    def _read_exact(self, n: int) -> bytes:
+        while len(self._buffer) < n:
+            self._fill()
+        data = bytes(self._buffer[:n])
+        del self._buffer[:n]
+        return data
+
+    def _died(self):
+        """The child ended without a reply: out of memory outside MuPDF, a crash, or a bug in it."""
+        proc = self._proc
+        proc.kill()
+        code = proc.wait()
+        self._errors.seek(0)
+        text = self._errors.read().decode("utf-8", "replace").strip()
+        self.close()
+        if "MemoryError" in text:
+            raise self._out_of_memory()
+        if code < 0:
+            raise InputError(f"MuPDF crashed on page {self.page} (signal {-code})", self.path)
+        last = text.splitlines()[-1] if text else f"exit status {code}"
+        raise RuntimeError(f"the MuPDF worker failed on {self.path} page {self.page}: {last}")
+
+    def close(self, *, kill: bool = False) -> None:
+        """End the child: EOF on its stdin (it exits when idle), or ``kill`` (it is busy)."""
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            if kill:
+                proc.kill()
+            try:
+                proc.stdin.close()
+            except OSError:
+                pass
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()
+        self._errors.close()
+
+
 class _MupdfRaster:
-    """One page drawn by MuPDF in strips of ``MUPDF_STRIP_ROWS`` rows, from its display list.
+    """One page drawn by MuPDF in strips of ``MUPDF_STRIP_ROWS`` rows, from its display list, in a
+    ``_MupdfWorker`` child process (its time and memory limits).
 
     Per strip, what ``fz_new_pixmap_from_page_with_separations`` does for a whole page (MuPDF
     ``source/fitz/util.c``): a DeviceCMYK pixmap carrying the page's separations, each set to
@@ -552,110 +709,79 @@ class _MupdfRaster:
     ``fz_new_display_list_from_page`` — run into it. The pixmap's bounding box is the strip's rows
     of the shown window, in the page's own device coordinates, so every object is rasterised where
     it lies on the page; the display list skips objects outside the strip (a scissor one pixel wider
-    than it). Samples are subtractive: 0 = no ink.
+    than it). Samples are subtractive: 0 = no ink. MuPDF's warnings while recording and drawing are
+    kept (``take_warnings``): they say the page may have lost objects.
     """
 
-    def __init__(self, mupdf, fzdoc, info: _PageInfo, dpi: float, path: Path, notes: list[str], *,
+    def __init__(self, worker: _MupdfWorker, info: _PageInfo, dpi: float, path: Path, notes: list[str], *,
                  streamed: bool = False):
-        self._mupdf = mupdf
+        self._worker = worker
         self.number = info.number
         self.strip_rows = MUPDF_STRIP_ROWS
         scale = dpi / _PT_PER_INCH
-        try:
-            page = mupdf.fz_load_page(fzdoc, info.number - 1)
-            seps = mupdf.fz_page_separations(page)
-            names = []
-            if seps.m_internal:
-                for i in range(mupdf.fz_count_separations(seps)):
-                    mupdf.fz_set_separation_behavior(seps, i, mupdf.FZ_SEPARATION_SPOT)
-                    names.append(_ink_name(mupdf.fz_separation_name(seps, i), notes))
-            else:
-                seps = mupdf.fz_new_separations(0)  # an empty set still turns overprint simulation on
-        except Exception as e:
-            raise InputError(f"page {info.number} cannot be rendered ({_mupdf_message(e)})", path) from None
         self.window = _pixel_window(info, scale)
-        _check_size(self.window, 4 + len(names), info.number, dpi, path, streamed=streamed)
+        _check_size(self.window, 4 + len(info.inks), info.number, dpi, path, streamed=streamed)
         x0, y0, x1, y1 = self.window
         self.shape = (y1 - y0, x1 - x0)
-        self.inks = PROCESS_INKS + tuple(names)
         self._path = path
-        self._ctm = mupdf.fz_concat(mupdf.fz_translate(-info.media.x0, -info.media.y0),
-                                    mupdf.fz_scale(scale, scale))
-        self._page_from_device = mupdf.fz_invert_matrix(self._ctm)
-        self._seps = seps
-        try:
-            self._list = mupdf.fz_new_display_list_from_page(page)
-        except Exception as e:
-            raise InputError(f"page {info.number} cannot be rendered ({_mupdf_message(e)})", path) from None
-        self._page = page
+        ctm = [scale, 0.0, 0.0, scale, -info.media.x0 * scale, -info.media.y0 * scale]
+        worker.start_page(info.number)
+        reply, _ = worker.request({"op": "page", "page": info.number, "ctm": ctm, "window": list(self.window)})
+        names = [_ink_name(bytes.fromhex(n), notes) for n in reply["inks"]]
+        self.inks = PROCESS_INKS + tuple(names)
+        self._warnings = list(reply["warnings"])
 
     def rows(self, r0: int, r1: int, channels: Sequence[int] | None = None) -> np.ndarray:
         """Window rows ``r0``…``r1`` (``r0`` on a strip boundary) as subtractive uint8 samples,
         (r1 − r0) × W × len(inks) (or the ``channels`` given: all are drawn regardless)."""
         if r0 % self.strip_rows or not 0 <= r0 < r1 <= self.shape[0]:
             raise ValueError(f"rows {r0}–{r1} do not start on a {self.strip_rows}-row strip of {self.shape[0]}")
-        h, w = self.shape
-        out = np.empty((r1 - r0, w, len(self.inks)), np.uint8)
-        for s0 in range(r0, r1, self.strip_rows):
-            s1 = min(s0 + self.strip_rows, h)
-            strip = self._strip(s0, s1)
-            take = min(s1, r1) - s0
-            out[s0 - r0: s0 - r0 + take] = strip[:take]
+        w = self.shape[1]
+        reply, data = self._worker.request({"op": "rows", "r0": r0, "r1": r1, "strip": self.strip_rows})
+        self._warnings += [m for m in reply["warnings"] if m not in self._warnings]
+        if reply["n"] != len(self.inks) or len(data) != (r1 - r0) * w * len(self.inks):
+            raise InputError(f"page {self.number}: MuPDF drew {reply['n']} planes for {len(self.inks)} inks",
+                             self._path)
+        out = np.frombuffer(data, np.uint8).reshape(r1 - r0, w, len(self.inks))
         return out if channels is None else out[..., list(channels)]
 
-    def _strip(self, s0: int, s1: int) -> np.ndarray:
-        mupdf = self._mupdf
-        x0, y0, x1, _ = self.window
-        bbox = mupdf.FzIrect(x0, y0 + s0, x1, y0 + s1)
-        margin = mupdf.FzRect(x0 - 1, y0 + s0 - 1, x1 + 1, y0 + s1 + 1)
-        try:
-            pix = mupdf.fz_new_pixmap_with_bbox(mupdf.fz_device_cmyk(), bbox, self._seps, 0)
-            mupdf.fz_clear_pixmap_with_value(pix, 0xFF)  # blank paper, as util.c clears it
-            dev = mupdf.fz_new_draw_device(self._ctm, pix)
-            try:
-                scissor = mupdf.fz_transform_rect(margin, self._page_from_device)
-                mupdf.fz_run_display_list(self._list, dev, mupdf.FzMatrix(), scissor, mupdf.FzCookie())
-                mupdf.fz_close_device(dev)
-            finally:
-                dev = None
-            h, w, n = pix.h(), pix.w(), pix.n()
-            raw = np.frombuffer(mupdf.fz_pixmap_samples_memoryview(pix), np.uint8)
-            samples = raw.reshape(h, pix.stride())[:, : w * n].reshape(h, w, n).copy()
-            del raw, pix
-        except Exception as e:
-            raise InputError(f"page {self.number} cannot be rendered ({_mupdf_message(e)})", self._path) from None
-        if n != len(self.inks):
-            raise InputError(f"page {self.number}: MuPDF drew {n} planes for {len(self.inks)} inks", self._path)
-        return samples
-
-    def quiet(self):
-        return _quiet_mupdf()
+    def take_warnings(self) -> list[str]:
+        """MuPDF's warnings since the last call (recording the page, then drawing its strips)."""
+        out, self._warnings = self._warnings, []
+        return out
 
     def close(self) -> None:
-        self._list = self._page = self._seps = None
+        self._worker = None
 
 
 def _mupdf_engine_note(dpi: float) -> str:
     return f"rasterised by {mupdf_version()} at {dpi:g} dpi: CMYK + spot separations, overprint simulated"
 
 
-def _render_mupdf(path: Path, doc: _DocInfo, dpi: float, box: Box) -> list[Job]:
-    mupdf = _mupdf()
+def _warning_notes(warnings: Sequence[str], engine: str = "MuPDF") -> list[str]:
+    """Notes for what the engine warned about while drawing: each says the page may be incomplete."""
+    shown = list(dict.fromkeys(warnings))
+    out = [f"{WARNING_PREFIX}{engine}: {w[:160]} (the page may have lost objects)" for w in shown[:5]]
+    if len(shown) > 5:
+        out.append(f"{WARNING_PREFIX}{engine}: {len(shown) - 5} more warnings")
+    return out
+
+
+def _render_mupdf(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float, memory_mb: float) -> list[Job]:
     jobs = []
-    with _quiet_mupdf() as warnings:
-        fzdoc, _ = _open(mupdf, path)
+    worker = _MupdfWorker(path, timeout, memory_mb)
+    try:
         for info in doc.pages:
             notes: list[str] = []
-            raster = _MupdfRaster(mupdf, fzdoc, info, dpi, path, notes)
+            raster = _MupdfRaster(worker, info, dpi, path, notes)
             try:
                 planes = _whole_planes(raster)
+                notes += _warning_notes(raster.take_warnings())
             finally:
                 raster.close()
             jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box))
-    if warnings:
-        extra = tuple(f"MuPDF: {w[:160]}" for w in warnings[:5])
-        jobs = [Job(j.separations, j.dpi, j.source, j.icc_profile, j.icc_description, j.notes + extra)
-                for j in jobs]
+    finally:
+        worker.close()
     return jobs
 
 
@@ -719,6 +845,40 @@ def _map_gs_plates(files: list[Path], base: str, listed: list[bytes], path: Path
     return pairs
 
 
+def _gs_environment(private_tmp: Path) -> dict[str, str]:
+    """The environment of a Ghostscript child: the caller's, with every temporary-folder variable
+    pointing into ``private_tmp`` and no ``GS_*`` variable (``GS_OPTIONS`` can switch ``-dSAFER``
+    off, ``GS_LIB`` and ``GS_FONTPATH`` add search paths Ghostscript would read)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GS_")}
+    env.update(TMPDIR=str(private_tmp), TEMP=str(private_tmp), TMP=str(private_tmp))
+    return env
+
+
+def _run_gs(exe: str, args: Sequence[str], sandbox: Path, timeout: float, path: Path) -> subprocess.CompletedProcess:
+    """Ghostscript with ``args`` under ``-dSAFER``, confined to the private folder ``sandbox``.
+
+    ``-dSAFER`` forbids file access except to what Ghostscript itself permits: its own resources
+    (read), the ``-sOutputFile`` folder and its temporary folder (read and write). That temporary
+    folder is ``$TMPDIR`` — by default the shared ``/tmp``, where a PostScript program could then
+    read and overwrite other users' files (issue #15, S1). Here it is ``sandbox/tmp``, made for this
+    run inside ``sandbox`` (a fresh mode-0700 folder the caller deletes), and the working directory
+    is ``sandbox``, so every path Ghostscript may write lies inside it. (Its resource directories —
+    ``GenericResourceDir``, fonts — are read-only system folders and stay as installed.) Bounded
+    by ``timeout`` seconds; no standard input.
+    """
+    private_tmp = sandbox / "tmp"
+    private_tmp.mkdir(mode=0o700, exist_ok=True)
+    cmd = [exe, "-q", "-dSAFER", "-dBATCH", "-dNOPAUSE", "-dNOPROMPT", *args]
+    try:
+        return subprocess.run(cmd, capture_output=True, timeout=timeout, check=False, stdin=subprocess.DEVNULL,
+                              env=_gs_environment(private_tmp), cwd=sandbox)
+    except subprocess.TimeoutExpired:
+        raise InputError(f"Ghostscript did not finish within {timeout:g} s (the time limit, --pdf-timeout); "
+                         "try a lower --dpi or fewer pages", path) from None
+    except OSError as e:
+        raise DeviceError(f"cannot run Ghostscript ({e.strerror}); {_INSTALL_GS}") from None
+
+
 class _GsRun:
     """One Ghostscript ``tiffsep`` run over the selected pages, its plates in a private temporary
     folder that ``close`` deletes. Always ``-dSAFER``, bounded by ``timeout`` seconds."""
@@ -731,23 +891,19 @@ class _GsRun:
         scale = dpi / _PT_PER_INCH
         for info in self.order:
             _check_size(_pixel_window(info, scale), 4, info.number, dpi, path, streamed=streamed)
-        self._tmp = tempfile.TemporaryDirectory(prefix="inkproof-gs-")
+        self._tmp = tempfile.TemporaryDirectory(prefix="inkproof-gs-")  # mode 0700 (mkdtemp)
         self._rasters: list[_GsRaster] = []
-        out = Path(self._tmp.name)
+        out = Path(self._tmp.name) / "plates"
+        out.mkdir(mode=0o700)
         self.folder = out
-        cmd = [exe, "-q", "-dSAFER", "-dBATCH", "-dNOPAUSE", "-dNOPROMPT", "-sDEVICE=tiffsep",
-               f"-r{float(dpi)!r}", "-dOverprint=/enable", "-dPrintSpotCMYK=true", "-sCompression=lzw",
-               "-sPageList=" + ",".join(str(p.number) for p in self.order),
-               f"-sOutputFile={out / 'p%d.tif'}", "-f", str(path)]
+        args = ["-sDEVICE=tiffsep", f"-r{float(dpi)!r}", "-dOverprint=/enable", "-dPrintSpotCMYK=true",
+                "-sCompression=lzw", "-sPageList=" + ",".join(str(p.number) for p in self.order),
+                f"-sOutputFile={out / 'p%d.tif'}", "-f", str(path.resolve())]
         try:
-            run = subprocess.run(cmd, capture_output=True, timeout=timeout, check=False, stdin=subprocess.DEVNULL)
-        except subprocess.TimeoutExpired:
+            run = _run_gs(exe, args, Path(self._tmp.name), timeout, path)
+        except BaseException:
             self.close()
-            raise InputError(f"Ghostscript did not finish within {timeout:g} s (the time limit); "
-                             "try a lower --dpi or fewer pages", path) from None
-        except OSError as e:
-            self.close()
-            raise DeviceError(f"cannot run Ghostscript ({e.strerror}); {_INSTALL_GS}") from None
+            raise
         messages = run.stdout + b"\n" + run.stderr
         self.listed = list(dict.fromkeys(m["name"] for m in _SEPARATION_LINE.finditer(messages)))
         self.errors = [" ".join(e.decode("latin-1").replace("*", " ").split())
@@ -766,6 +922,7 @@ class _GsRun:
         if not files or self.returncode != 0:
             why = self.errors[0] if self.errors else f"exit status {self.returncode}, no plates written"
             raise InputError(f"Ghostscript could not render page {info.number} ({why[:200]})", self.path)
+        notes += _warning_notes(self.errors, "Ghostscript")  # it repaired or skipped something
         mapped = [(_ink_name(ink, notes), f)
                   for ink, f in _map_gs_plates(files, base, self.listed, self.path, info.number)]
         rank = {n: i for i, n in enumerate(list(PROCESS_INKS) + list(info.inks))}
@@ -864,8 +1021,8 @@ class _GsRaster:
                 out[lo - top: hi - top, : right - x0, k] = seg[lo - s * rps: hi - s * rps, x0:right]
         return out
 
-    def quiet(self):
-        return nullcontext([])
+    def take_warnings(self) -> list[str]:
+        return []  # Ghostscript's messages are read once, after its run
 
     def close(self) -> None:
         for plate in self._plates:
@@ -928,7 +1085,8 @@ class PdfPageBands:
         self._channels = [raster.inks.index(n) for n in PROCESS_INKS] + [raster.inks.index(n) for n in painted]
         self.names = PROCESS_INKS + tuple(painted)
         self.notes = _page_notes(info, doc, box, engine_note, notes, painted, unpainted)
-        #: what the engine warned about while drawing the bands (after ``notes`` were fixed)
+        #: what the engine warned about while drawing the bands, after ``notes`` were fixed (notes
+        #: starting with ``WARNING_PREFIX``: the page may have lost objects)
         self.warnings: list[str] = []
 
     def _printed(self, spots: list[int]) -> dict[int, bool]:
@@ -955,9 +1113,8 @@ class PdfPageBands:
             raise ValueError(f"bands of {rows} rows: use a multiple of {self.strip_rows}")
         h = self.shape[0]
         for r0 in range(0, h, rows):
-            with self._raster.quiet() as warnings:
-                raw = self._raster.rows(r0, min(h, r0 + rows), self._channels)
-            self.warnings.extend(w for w in warnings if w not in self.warnings)
+            raw = self._raster.rows(r0, min(h, r0 + rows), self._channels)
+            self.warnings += [w for w in _warning_notes(self._raster.take_warnings()) if w not in self.warnings]
             yield r0, raw
 
     def close(self) -> None:
@@ -973,11 +1130,13 @@ class PdfPageBands:
 
 
 def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, engine: Engine = "mupdf",
-                  box: Box = "trim", timeout: float = GS_TIMEOUT_S) -> PdfPageBands:
+                  box: Box = "trim", timeout: float = PDF_TIMEOUT_S,
+                  memory_mb: float = MUPDF_MEMORY_MB) -> PdfPageBands:
     """Open page ``page`` (1-based) of a PDF for reading in bands (``PdfPageBands``).
 
     Domain and errors as ``read_pdf`` with one page, except the size limit: a page is refused only
-    past ``MAX_STREAM_PIXELS``, since no plane is ever held whole. Close it (or use ``with``).
+    past ``MAX_STREAM_PIXELS``, since no plane is ever held whole. Close it (or use ``with``). With
+    MuPDF, ``timeout`` counts the worker's time over all bands of the page.
     """
     path = Path(path)
     dpi = _check_options(path, engine, box, dpi)
@@ -992,17 +1151,15 @@ def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, 
         except BaseException:
             run.close()
             raise
-    mupdf = _mupdf()
-    with _quiet_mupdf() as warnings:
-        fzdoc, _ = _open(mupdf, path)
-        raster = _MupdfRaster(mupdf, fzdoc, info, dpi, path, notes, streamed=True)
-        try:
-            bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, raster.close)
-        except BaseException:
-            raster.close()
-            raise
-    if warnings:  # as read_pdf notes them (from the drawing done so far: the spot scan)
-        bands.notes += tuple(f"MuPDF: {w[:160]}" for w in warnings[:5])
+    worker = _MupdfWorker(path, float(timeout), float(memory_mb))
+    try:
+        raster = _MupdfRaster(worker, info, dpi, path, notes, streamed=True)
+        bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, worker.close)
+    except BaseException:
+        worker.close()
+        raise
+    # as read_pdf notes them, from what is drawn so far (recording the page, the spot scan)
+    bands.notes += tuple(_warning_notes(raster.take_warnings()))
     return bands
 
 
@@ -1034,28 +1191,42 @@ def _check_options(path: Path, engine: str, box: str, dpi) -> float:
 
 
 def read_pdf(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | Sequence[int] | None = None,
-             engine: Engine = "mupdf", box: Box = "trim", timeout: float = GS_TIMEOUT_S) -> list[Job]:
+             engine: Engine = "mupdf", box: Box = "trim", timeout: float = PDF_TIMEOUT_S,
+             memory_mb: float = MUPDF_MEMORY_MB) -> list[Job]:
     """Rasterise PDF pages to ink plates: one ``Job`` per selected page, in the order selected.
 
     Domain: a PDF (any version; not encrypted with a user password), ``dpi`` > 0, ``pages`` as
     ``parse_pages`` takes it (None = all), ``engine`` ``"mupdf"`` or ``"gs"``, ``box``
-    ``"trim"`` (default), ``"bleed"`` or ``"media"``; ``timeout`` bounds the Ghostscript run in
-    seconds (engine ``"gs"`` only). Range: Jobs with separations Cyan, Magenta, Yellow, Black
+    ``"trim"`` (default), ``"bleed"`` or ``"media"``; ``timeout`` bounds the rasteriser in seconds
+    (Ghostscript: its whole run; MuPDF: each page), ``memory_mb`` MuPDF's worker process (MiB of
+    address space; Ghostscript's memory is its own). Range: Jobs with separations Cyan, Magenta, Yellow, Black
     (always) then each spot ink painted on the page, in the engine's order of discovery, float32
     coverage in [0, 1] quantised to 1/255, ``dpi`` both ways; ``icc_profile`` from the output
-    intent; ``notes`` say page, engine and version, box and size, spot inks, output intent, repairs.
+    intent; ``notes`` say page, engine and version, box and size, spot inks, output intent, repairs;
+    those that start with ``WARNING_PREFIX`` (``reader_warnings``) say the page may be incomplete
+    (a repaired file, objects MuPDF could not draw) and must be shown with the proof.
     For pages too large to hold, read in bands with ``open_pdf_page`` (the same samples).
 
     Raises ``InputError`` (one line, naming the file): missing, empty, not a PDF, truncated,
     damaged, encrypted, page out of range or bad page selection, empty box, raster too large,
-    Ghostscript failing or timing out. ``DeviceError``: PyMuPDF or Ghostscript missing.
+    Ghostscript or MuPDF failing, timing out or (MuPDF) out of its memory limit. ``DeviceError``:
+    PyMuPDF or Ghostscript missing.
     """
     path = Path(path)
     dpi = _check_options(path, engine, box, dpi)
     doc = _read_structure(path, pages, box)
     if engine == "gs":
         return _render_gs(path, doc, dpi, box, float(timeout))
-    return _render_mupdf(path, doc, dpi, box)
+    return _render_mupdf(path, doc, dpi, box, float(timeout), float(memory_mb))
+
+
+def reader_warnings(notes: Sequence[str]) -> list[str]:
+    """The notes a proof must show: those starting with ``WARNING_PREFIX`` (without it).
+
+    >>> reader_warnings(["page 1 of 1", "warning: MuPDF: too many components"])
+    ['MuPDF: too many components']
+    """
+    return [n[len(WARNING_PREFIX):] for n in notes if n.startswith(WARNING_PREFIX)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -1075,12 +1246,16 @@ class PlacedImage:
     effective_dpi: float
 
 
-def placed_images(path: str | Path, page: int = 1, *, box: Box = "trim") -> list[PlacedImage]:
+def placed_images(path: str | Path, page: int = 1, *, box: Box = "trim", timeout: float = PDF_TIMEOUT_S,
+                  memory_mb: float = MUPDF_MEMORY_MB) -> list[PlacedImage]:
     """Every raster image placement on ``page`` (1-based) with its effective resolution.
 
     Effective resolution = image pixels / placed size in inches, per axis (ISO 15930 / GWG practice
     checks it at final size); rotated or skewed placements use the placement's bounding box, which
-    makes the figure a lower bound. Raises ``InputError`` for an unreadable PDF or a bad page.
+    makes the figure a lower bound. The placements are read from the page's content in the MuPDF
+    worker (its ``timeout`` and ``memory_mb`` limits), no image is decoded: a 100000² image is
+    measured, not drawn. ``xref`` is 0 when several images on the page share the pixel size.
+    Raises ``InputError`` for an unreadable PDF or a bad page.
     """
     path = Path(path)
     _check_file(path)
@@ -1090,24 +1265,30 @@ def placed_images(path: str | Path, page: int = 1, *, box: Box = "trim") -> list
     with _quiet_mupdf():
         try:
             doc = pymupdf.open(str(path))
-        except Exception as e:  # PyMuPDF raises its own FileDataError and RuntimeErrors
+        except _mupdf_errors() as e:
             raise InputError(f"damaged PDF ({_mupdf_message(e)})", path) from None
         try:
             if not 1 <= page <= doc.page_count:
                 raise InputError(f"page {page} is out of range (the PDF has {doc.page_count})", path)
             pg = doc[page - 1]
             shown = {"trim": pg.trimbox, "bleed": pg.bleedbox, "media": pg.mediabox}[box]
-            out = []
-            for info in pg.get_images(full=True):
-                xref, width, height = int(info[0]), int(info[2]), int(info[3])
-                for rect in pg.get_image_rects(xref):
-                    if rect.is_empty or rect.width <= 0 or rect.height <= 0:
-                        continue
-                    dpi = min(width / (rect.width / 72.0), height / (rect.height / 72.0))
-                    mm = 25.4 / 72.0
-                    bbox = ((rect.x0 - shown.x0) * mm, (rect.y0 - shown.y0) * mm,
-                            (rect.x1 - shown.x0) * mm, (rect.y1 - shown.y0) * mm)
-                    out.append(PlacedImage(xref, width, height, tuple(round(v, 3) for v in bbox), float(dpi)))
-            return out
+            origin = (float(shown.x0), float(shown.y0))
+        except _mupdf_errors() as e:
+            raise InputError(f"damaged PDF ({_mupdf_message(e)})", path) from None
         finally:
             doc.close()
+    worker = _MupdfWorker(path, timeout, memory_mb)
+    try:
+        worker.start_page(page)
+        reply, _ = worker.request({"op": "images", "page": page})
+    finally:
+        worker.close()
+    out = []
+    mm = 25.4 / 72.0
+    for xref, width, height, (x0, y0, x1, y1) in reply["images"]:
+        if not (x1 > x0 and y1 > y0):
+            continue
+        dpi = min(width / ((x1 - x0) / 72.0), height / ((y1 - y0) / 72.0))
+        bbox = ((x0 - origin[0]) * mm, (y0 - origin[1]) * mm, (x1 - origin[0]) * mm, (y1 - origin[1]) * mm)
+        out.append(PlacedImage(xref, width, height, tuple(round(v, 3) for v in bbox), float(dpi)))
+    return out

@@ -1,0 +1,153 @@
+"""MuPDF in a child process under a memory limit: the drawing half of ``inkproof.io.pdf``'s engine.
+
+Run by ``inkproof.io.pdf`` as ``python -P _mupdf_worker.py PDF MEMORY_BYTES`` (by path, so it
+imports PyMuPDF and nothing of inkproof or numpy: a small, fast child). It sets
+``RLIMIT_AS`` (address space) to MEMORY_BYTES after its imports, opens the PDF, then answers
+requests read from stdin, one JSON object per line, each with one JSON line on stdout, followed for
+``rows`` by the samples' raw bytes:
+
+* ``{"op": "page", "page": N, "ctm": [a, b, c, d, e, f], "window": [x0, y0, x1, y1]}`` — load page N
+  (1-based), set every separation it lists to ``FZ_SEPARATION_SPOT``, record its display list →
+  ``{"inks": [hex of each ink name's bytes], "warnings": [...]}``.
+* ``{"op": "rows", "r0": R0, "r1": R1, "strip": S}`` — draw window rows R0…R1 of the current page in
+  strips of S rows → ``{"bytes": N, "n": planes, "warnings": [...]}`` then N bytes: (R1 − R0) × W × n
+  subtractive uint8 samples (0 = no ink), row-major.
+* ``{"op": "images", "page": N}`` — every image placement on page N (``pymupdf.Page.get_image_info``
+  without hashes: the placements are read from the content stream, no image is decoded) →
+  ``{"images": [[xref, width, height, [x0, y0, x1, y1]], ...], "warnings": [...]}``.
+
+A failure is ``{"error": "one line", "kind": "memory" | "mupdf"}`` and the worker exits. The parent
+bounds the time (it kills the worker when its deadline passes); the memory limit makes MuPDF's
+allocations fail (a MuPDF error, or Python's ``MemoryError``) instead of the machine swapping.
+What each drawing step does is ``inkproof.io.pdf._MupdfRaster``'s documented algorithm.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import resource
+import sys
+
+
+def _send(out, obj: dict, payload: bytes | memoryview = b"") -> None:
+    out.write(json.dumps(obj).encode() + b"\n")
+    if payload:
+        out.write(payload)
+    out.flush()
+
+
+def _warnings(tools) -> list[str]:
+    text = tools.mupdf_warnings(reset=True) or ""
+    return list(dict.fromkeys(line.strip() for line in text.splitlines() if line.strip()))
+
+
+def _message(e: BaseException) -> str:
+    text = re.sub(r"^code=\d+:\s*", "", " ".join(str(e).split()))
+    return text[:200] or type(e).__name__
+
+
+def _memory_failure(e: BaseException) -> bool:
+    """MemoryError, or MuPDF's "malloc/calloc/realloc (N bytes) failed" and "out of memory"."""
+    return isinstance(e, MemoryError) or re.search(r"\b(?:m|c|re)alloc\b|out of memory", str(e).lower()) is not None
+
+
+class _Page:
+    def __init__(self, mupdf, doc, number: int, ctm, window):
+        self.mupdf = mupdf
+        page = mupdf.fz_load_page(doc, number - 1)
+        seps = mupdf.fz_page_separations(page)
+        self.names: list[bytes] = []
+        if seps.m_internal:
+            for i in range(mupdf.fz_count_separations(seps)):
+                mupdf.fz_set_separation_behavior(seps, i, mupdf.FZ_SEPARATION_SPOT)
+                self.names.append(mupdf.fz_separation_name(seps, i).encode("utf-8", "surrogateescape"))
+        else:
+            seps = mupdf.fz_new_separations(0)  # an empty set still turns overprint simulation on
+        self.seps, self.page = seps, page
+        self.ctm = mupdf.FzMatrix(*ctm)
+        self.from_device = mupdf.fz_invert_matrix(self.ctm)
+        self.window = window
+        self.list = mupdf.fz_new_display_list_from_page(page)
+
+    def rows(self, r0: int, r1: int, strip: int, out) -> tuple[int, bytearray]:
+        mupdf = self.mupdf
+        x0, y0, x1, _ = self.window
+        buf = bytearray()
+        n = 4 + len(self.names)
+        for s0 in range(r0, r1, strip):
+            s1 = min(s0 + strip, r1)
+            bbox = mupdf.FzIrect(x0, y0 + s0, x1, y0 + s1)
+            margin = mupdf.FzRect(x0 - 1, y0 + s0 - 1, x1 + 1, y0 + s1 + 1)
+            pix = mupdf.fz_new_pixmap_with_bbox(mupdf.fz_device_cmyk(), bbox, self.seps, 0)
+            mupdf.fz_clear_pixmap_with_value(pix, 0xFF)  # blank paper, as MuPDF's util.c clears it
+            dev = mupdf.fz_new_draw_device(self.ctm, pix)
+            scissor = mupdf.fz_transform_rect(margin, self.from_device)
+            mupdf.fz_run_display_list(self.list, dev, mupdf.FzMatrix(), scissor, mupdf.FzCookie())
+            mupdf.fz_close_device(dev)
+            del dev
+            h, w, n = pix.h(), pix.w(), pix.n()
+            view = mupdf.fz_pixmap_samples_memoryview(pix)
+            stride = pix.stride()
+            if stride == w * n:
+                buf += view[: h * stride]
+            else:
+                for y in range(h):
+                    buf += view[y * stride: y * stride + w * n]
+            del view, pix
+        return n, buf
+
+
+def _xref(sizes: list[tuple[int, int, int]], width: int, height: int) -> int:
+    """The xref of the page's one image of this pixel size (0 when none or several have it):
+    ``get_image_info`` finds an xref only by hashing every decoded image, which it is not asked to."""
+    found = [x for x, w, h in sizes if (w, h) == (width, height)]
+    return found[0] if len(found) == 1 else 0
+
+
+def main(argv: list[str]) -> int:
+    path, limit = argv[1], int(argv[2])
+    out = sys.stdout.buffer
+    import pymupdf
+    from pymupdf import mupdf
+
+    tools = pymupdf.TOOLS
+    tools.mupdf_display_errors(False)
+    if hasattr(tools, "mupdf_display_warnings"):
+        tools.mupdf_display_warnings(False)
+    tools.mupdf_warnings(reset=True)
+    if limit > 0:
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    page = None
+    try:
+        doc = mupdf.FzDocument(path)
+        for line in sys.stdin.buffer:
+            req = json.loads(line)
+            op = req["op"]
+            if op == "page":
+                page = None
+                page = _Page(mupdf, doc, int(req["page"]), req["ctm"], req["window"])
+                _send(out, {"inks": [n.hex() for n in page.names], "warnings": _warnings(tools)})
+            elif op == "rows":
+                n, data = page.rows(int(req["r0"]), int(req["r1"]), int(req["strip"]), out)
+                _send(out, {"bytes": len(data), "n": n, "warnings": _warnings(tools)}, data)
+                del data
+            elif op == "images":
+                pdoc = pymupdf.Document(path)
+                pg = pdoc[int(req["page"]) - 1]
+                sizes = [(int(i[0]), int(i[2]), int(i[3])) for i in pg.get_images(full=True)]
+                found = [[_xref(sizes, int(i["width"]), int(i["height"])), int(i["width"]), int(i["height"]),
+                          list(i["bbox"])] for i in pg.get_image_info()]
+                pdoc.close()
+                _send(out, {"images": found, "warnings": _warnings(tools)})
+            else:
+                raise ValueError(f"unknown request {op!r}")
+    except (mupdf.FzErrorBase, pymupdf.FileDataError, MemoryError) as e:
+        _send(out, {"error": _message(e), "kind": "memory" if _memory_failure(e) else "mupdf",
+                    "warnings": _warnings(tools)})
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
