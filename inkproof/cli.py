@@ -34,7 +34,7 @@ PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
     "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
     "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
-    "gs_timeout": 300.0, "precision": "link",
+    "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link",
 }
 
 
@@ -115,7 +115,10 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     j.add_argument("--dpi", type=float, default=S, help="raster resolution of a PDF / proof resolution of 1-bit plates (300)")
     j.add_argument("--pdf-engine", choices=["mupdf", "gs"], default=S, help="PDF rasteriser: mupdf (default) or Ghostscript tiffsep")
     j.add_argument("--box", choices=["trim", "bleed", "media"], default=S, help="PDF page box shown (default trim)")
-    j.add_argument("--gs-timeout", type=float, default=S, metavar="SECONDS", help="time limit of one Ghostscript run (300)")
+    j.add_argument("--pdf-timeout", "--gs-timeout", dest="gs_timeout", type=float, default=S, metavar="SECONDS",
+                   help="time limit of the PDF rasteriser: one Ghostscript run, or MuPDF per page (300)")
+    j.add_argument("--pdf-memory", type=float, default=S, metavar="MiB",
+                   help="memory limit of the MuPDF worker process (2048)")
     o = p.add_argument_group("output")
     o.add_argument("--bits", type=int, choices=[8, 16], default=S)
     o.add_argument("--precision", choices=["link", "exact"], default=S,
@@ -244,7 +247,7 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
     try:
         from inkproof import commands
         if args.command == "proof":
-            return commands.proof(args.job, args.output, _options(args, Path(args.job)), stdout=stdout)
+            return commands.proof(args.job, args.output, _options(args, Path(args.job)), stdout=stdout, stderr=stderr)
         if args.command == "batch":
             first = Path(args.inputs[0])
             return commands.batch(args.inputs, args.output, _options(args, first if first.exists() else Path(".") / "x"),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import platform
 import shutil
 import subprocess
+import sys
 from dataclasses import dataclass, replace
 from importlib import metadata
 from pathlib import Path
@@ -82,7 +83,7 @@ def render_to_file(static, setup: ViewSetup, output: str | Path, *, bits: int, e
     return settings
 
 
-def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
+def proof(job_path: str, output: str, opts: dict, *, stdout, stderr=None) -> int:
     from inkproof.output import ANIMATION_FORMATS, FORMATS, check_writable
 
     check_writable(output, ANIMATION_FORMATS if opts["sweep"] else FORMATS)
@@ -95,6 +96,8 @@ def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
         task = bar.add_task("proofing", total=None)
         done = proof_page(job_path, output, opts, extra=extra,
                           progress=lambda band, bands: bar.update(task, completed=band, total=bands))
+    for warning in done.warnings:  # never a silent blank: the page may be missing objects
+        print(f"inkproof: warning: {job_path}: {warning}", file=stderr or sys.stderr)
     h, w = done.shape
     bands = "" if done.bands is None else f" in {done.bands} band{'' if done.bands == 1 else 's'}"
     print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
@@ -106,7 +109,9 @@ def proof(job_path: str, output: str, opts: dict, *, stdout) -> int:
 @dataclass(frozen=True)
 class PageProof:
     """What ``proof_page`` wrote: page size (H, W), the job's inks, the metal share of the page, the
-    band count (None: proofed whole) and the eye it was seen from."""
+    band count (None: proofed whole), the eye it was seen from, and what the reader warned about
+    (the page may be incomplete: a repaired PDF, objects the engine dropped; recorded in the
+    proof's settings as ``warnings``, and to be shown)."""
 
     shape: tuple[int, int]
     names: tuple[str, ...]
@@ -114,6 +119,7 @@ class PageProof:
     bands: int | None
     eye_mm: tuple[float, float, float]
     eye_source: str
+    warnings: tuple[str, ...] = ()
 
 
 def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None,
@@ -138,18 +144,26 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
             source = band_source(job_path, opts, strict=opts["stream"] == "always")
             if source is not None:
                 with source:
+                    warnings = _reader_warnings(source.notes)
+                    if warnings:
+                        extra["warnings"] = warnings
                     settings = render_settings(opts)
                     setup = view_setup(opts, face_size=stream.face_size_for_inks(source.names, settings))
                     result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
                                                  eye_mm=setup.eye_mm, eye_source=setup.eye_source,
                                                  bits=int(opts["bits"]), extra={**extra, "streamed": True},
                                                  progress=progress)
+                    # drawing the bands may warn too (after the settings were written): stderr only
+                    warnings += [w for w in getattr(source, "band_warnings", ()) if w not in warnings]
                 return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
-                                 setup.eye_mm, setup.eye_source)
+                                 setup.eye_mm, setup.eye_source, tuple(warnings))
     job, static, setup = _whole_page(job_path, opts)
+    warnings = _reader_warnings(job.notes)
+    if warnings:
+        extra["warnings"] = warnings
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
-                     setup.eye_mm, setup.eye_source)
+                     setup.eye_mm, setup.eye_source, tuple(warnings))
 
 
 def _whole_page(job_path: str | Path, opts: dict):
@@ -158,9 +172,20 @@ def _whole_page(job_path: str | Path, opts: dict):
     from inkproof.io import read_job
 
     job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
-                   pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]))
+                   pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]),
+                   memory_mb=_pdf_memory(opts))
     static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
     return job, static, view_setup(opts, face_size=render.face_size_for(static.gloss))
+
+
+def _pdf_memory(opts: dict) -> float | None:
+    return None if opts.get("pdf_memory") is None else float(opts["pdf_memory"])
+
+
+def _reader_warnings(notes) -> list[str]:
+    """The job's notes a proof must show (``inkproof.io.pdf.reader_warnings``: the page may be incomplete)."""
+    from inkproof.io.pdf import reader_warnings
+    return reader_warnings(notes)
 
 
 def _check_whole_page(opts: dict) -> None:
@@ -185,7 +210,7 @@ def band_source(job_path: str | Path, opts: dict, *, strict: bool = False):
         return None  # missing: read_job says so
     if stream.is_pdf(path):  # a bad PDF or page raises here what read_pdf would
         return stream.PdfBandSource(path, dpi=opts["dpi"], page=int(opts["page"]), engine=opts["pdf_engine"],
-                                    box=opts["box"], timeout=float(opts["gs_timeout"]))
+                                    box=opts["box"], timeout=float(opts["gs_timeout"]), memory_mb=_pdf_memory(opts))
     if not looks_like_tiff(path):
         if strict:
             raise InputError("--stream always: only a CMYK TIFF or a PDF page can be proofed band by band", path)

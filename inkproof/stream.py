@@ -246,18 +246,21 @@ class PdfBandSource(_RawBands):
     Raw samples are the engines' subtractive 8-bit plates (0 = no ink, 255 = solid), one sample per
     ink in ``read_pdf``'s order, so ``band_job`` gives ``read_pdf``'s coverage bit for bit. Domain
     and errors: ``read_pdf``'s for one page (``engine`` ``"mupdf"`` or ``"gs"``, ``box``, ``dpi``,
-    ``timeout`` for Ghostscript), except that pages past ``read_pdf``'s size limit are read too.
+    ``timeout``, ``memory_mb``), except that pages past ``read_pdf``'s size limit are read too.
+    ``band_warnings``: what the engine warned about while drawing the bands read so far (the
+    warnings known before the first band are in ``notes``, ``inkproof.io.pdf.reader_warnings``).
     Holds MuPDF's display list or Ghostscript's temporary plates until ``close`` (or ``with``).
     """
 
     def __init__(self, path: str | Path, *, dpi: float | None = None, page: int = 1, engine: str = "mupdf",
-                 box: str = "trim", timeout: float | None = None):
+                 box: str = "trim", timeout: float | None = None, memory_mb: float | None = None):
         from inkproof.io import pdf
 
         self.path = Path(path)
         self._pages = pdf.open_pdf_page(self.path, dpi=pdf.DEFAULT_DPI if dpi is None else dpi, page=page,
                                         engine=engine, box=box,
-                                        timeout=pdf.GS_TIMEOUT_S if timeout is None else timeout)
+                                        timeout=pdf.PDF_TIMEOUT_S if timeout is None else timeout,
+                                        memory_mb=pdf.MUPDF_MEMORY_MB if memory_mb is None else memory_mb)
         p = self._pages
         self.page = p.page
         self.shape, self.dpi, self.notes = p.shape, p.dpi, p.notes
@@ -269,6 +272,11 @@ class PdfBandSource(_RawBands):
     @property
     def n_samples(self) -> int:
         return len(self.channels)
+
+    @property
+    def band_warnings(self) -> list[str]:
+        from inkproof.io.pdf import reader_warnings
+        return reader_warnings(self._pages.warnings)
 
     def band_rows(self, max_px: int = BAND_PX) -> int:
         """Rows per band: a multiple of the engine's strip height, at most ``max_px`` pixels (≥ one strip)."""

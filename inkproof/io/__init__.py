@@ -48,12 +48,13 @@ def _sniff(path: Path) -> bytes:
 
 def read_job(path: str | Path, *, spot_names: Sequence[str] | None = None,
              spot_polarity: SpotPolarity = "photoshop", page: int = 1, dpi: float | None = None,
-             pdf_engine: Engine = "mupdf", box: Box = "trim", timeout: float | None = None) -> Job:
+             pdf_engine: Engine = "mupdf", box: Box = "trim", timeout: float | None = None,
+             memory_mb: float | None = None) -> Job:
     """Read a print job from ``path``, choosing the reader by content (see the module docstring).
 
     ``spot_names``: names for spot channels the file leaves unnamed (the CLI's ``--spot-names``);
     ``spot_polarity``: see ``read_tiff``. ``page`` (1-based), ``pdf_engine`` and ``box``: for PDFs
-    (see ``read_pdf``); ``dpi``: the raster resolution of a PDF and the proof resolution 1-bit plates
+    (see ``read_pdf``, as ``timeout`` and ``memory_mb``: None = its defaults); ``dpi``: the raster resolution of a PDF and the proof resolution 1-bit plates
     are descreened to (default 300; contone TIFFs keep their own, with a note).
     Range: a ``Job`` with float32 coverage planes in [0, 1].
     Raises ``InputError`` (one line, naming the file) for anything that is not a readable job.
@@ -72,7 +73,7 @@ def read_job(path: str | Path, *, spot_names: Sequence[str] | None = None,
     head = _sniff(path)
     if not looks_like_tiff(path):
         if head.startswith(b"%PDF") or path.suffix.lower() == ".pdf":  # read_pdf names what is wrong
-            extra = {} if timeout is None else {"timeout": timeout}
+            extra = {k: v for k, v in (("timeout", timeout), ("memory_mb", memory_mb)) if v is not None}
             return read_pdf(path, pages=[page], engine=pdf_engine, box=box, **_proof_dpi(dpi), **extra)[0]
         if head.startswith(b"8BPS"):
             raise InputError("is a Photoshop document; save it as TIFF (with spot channels) first", path)
