@@ -275,3 +275,38 @@ def test_a_100000_pixel_image_is_measured_without_decoding_it(tmp_path):
     code, stdout, stderr = run_cli("preflight", str(path), "--format", "json")
     assert "Traceback" not in stderr and code in (0, 1, 3), stderr
     assert json.loads(stdout)["summary"]["exit_code"] == code
+
+
+# --------------------------------------------------------------------------------------------
+# R8: preflight's memory
+
+
+#: Peak RSS bound of ``inkproof preflight`` on the Letter page below at the default rules' 600 dpi
+#: (5100 × 6600 px, CMYK + Gold). Its five float32 plates alone are 673 MB and Python with numpy,
+#: scipy and OpenCV ~140 MB; the checks' own working set was 1.1 GB (peak 1.95 GB) and is now
+#: ~0.6 GB (peak 1.40 GB measured): page masks kept only for findings the HTML report draws, no
+#: H×W×4 process stack, label masks by lookup table, the distance transform cropped.
+PREFLIGHT_LETTER_PEAK_MB = 1600
+
+
+def test_preflight_of_a_letter_page_stays_under_its_memory_bound(tmp_path):
+    b = PdfBuilder()
+    b.page("/CS0 cs 1 scn 72 72 300 200 re f 0 0 0 1 k BT /F1 24 Tf 100 600 Td (Hello gold) Tj ET "
+           "0.2 0.5 0 0 k 300 300 200 200 re f", colorspaces={"CS0": separation("Gold")}, media=(0, 0, 612, 792))
+    path = b.write(tmp_path / "letter.pdf")
+    code = textwrap.dedent(f"""
+        import resource
+        from inkproof.cli import main
+        status = main(["preflight", {str(path)!r}, "--format", "json", "-o", {str(tmp_path / "r.json")!r}])
+        print(status, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+              resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+    """)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, check=False)
+    assert run.returncode == 0, run.stderr
+    status, own_kib, _worker_kib = map(int, run.stdout.split()[-3:])
+    assert status in (0, 1, 3)
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert any(f["message"] == "checked on a raster at 600 dpi" for f in report["findings"])
+    assert own_kib / 1024 <= PREFLIGHT_LETTER_PEAK_MB, f"preflight peak RSS {own_kib / 1024:.0f} MB"
+    # (the MuPDF worker's ru_maxrss, worker_kib, counts the parent's pages it was forked with: not
+    # its own use, which RLIMIT_AS bounds — test_nested_xobject_bomb_stops_at_the_memory_limit)

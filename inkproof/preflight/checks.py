@@ -37,7 +37,7 @@ import numpy as np
 from scipy import ndimage
 
 from inkproof.inks import InkLibrary
-from inkproof.job import MM_PER_INCH, Job
+from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job
 from inkproof.preflight.rules import RuleSet
 
 #: Coverage is stored in 8 bits by the readers (1/255 steps = 0.39 %): a TAC within half a percent
@@ -137,8 +137,11 @@ def _placed_image_findings(job: Job, page: int, rules: dict, sev: dict, dpi) -> 
 
 
 def _spatial(fid, severity, message, mask, dpi, page, inks, **kw) -> Finding:
+    """A finding with where it lies; its mask is kept for the HTML heatmap, which draws warnings and
+    errors only (an info finding's page-sized mask would be memory for nothing)."""
     area, bbox, region = _where(mask, dpi)
-    return Finding(fid, severity, message, page, list(inks), area, bbox, region, mask=mask, **kw)
+    return Finding(fid, severity, message, page, list(inks), area, bbox, region,
+                   mask=mask if severity in ("warning", "error") else None, **kw)
 
 
 # --- names -------------------------------------------------------------------------------------
@@ -203,14 +206,30 @@ def thin_mask(mask: np.ndarray, min_width_px: float) -> np.ndarray:
     residue = mask & ~opened
     if not residue.any():
         return residue
-    if opened.any():
-        far = residue & (ndimage.distance_transform_edt(~opened) > CORNER_REACH * radius + 1.0)
-    else:
-        far = residue
+    far = residue & ~_near(opened, residue, CORNER_REACH * radius + 1.0)
     labels, _ = ndimage.label(residue, structure=_EIGHT)
-    keep = np.unique(labels[far])
-    keep = keep[keep > 0]
-    return np.isin(labels, keep)
+    return _label_mask(labels, np.unique(labels[far]))
+
+
+def _near(shape: np.ndarray, where: np.ndarray, reach: float) -> np.ndarray:
+    """Pixels within Euclidean distance ``reach`` of a True pixel of ``shape`` (False where ``where``
+    has no pixel nearby: only the bounding box of ``where`` grown by ``reach`` + 1 is measured).
+
+    Exact: a pixel of that box whose nearest ``shape`` pixel lies outside the box is farther than
+    ``reach`` from it, and so it is from any ``shape`` pixel the crop sees. The crop keeps the
+    distance transform (float64 plus its feature indices, ~16 bytes a pixel) off the whole page.
+    """
+    near = np.zeros(shape.shape, bool)
+    rows, cols = np.flatnonzero(where.any(axis=1)), np.flatnonzero(where.any(axis=0))
+    if rows.size == 0:
+        return near
+    m = int(np.ceil(reach)) + 1
+    r0, r1 = max(0, rows[0] - m), min(shape.shape[0], rows[-1] + 1 + m)
+    c0, c1 = max(0, cols[0] - m), min(shape.shape[1], cols[-1] + 1 + m)
+    crop = shape[r0:r1, c0:c1]
+    if crop.any():
+        near[r0:r1, c0:c1] = ndimage.distance_transform_edt(~crop) <= reach
+    return near
 
 
 def speck_mask(mask: np.ndarray, min_area_px: float) -> tuple[np.ndarray, int]:
@@ -218,10 +237,22 @@ def speck_mask(mask: np.ndarray, min_area_px: float) -> tuple[np.ndarray, int]:
     labels, n = ndimage.label(mask, structure=_EIGHT)
     if n == 0:
         return np.zeros_like(mask, bool), 0
-    sizes = np.bincount(labels.ravel())
+    sizes = np.zeros(n + 1, np.int64)  # np.bincount of the whole page would copy the labels as int64
+    step = max(1, (1 << 20) // max(labels.shape[-1], 1))
+    for r0 in range(0, labels.shape[0], step):
+        sizes += np.bincount(labels[r0:r0 + step].ravel(), minlength=n + 1)
     small = np.flatnonzero(sizes < min_area_px)
     small = small[small > 0]
-    return np.isin(labels, small), int(small.size)
+    return _label_mask(labels, small), int(small.size)
+
+
+def _label_mask(labels: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """Pixels whose label is one of ``chosen`` (label 0, the background, never): a lookup table per
+    label, one byte per pixel out (``np.isin`` sorts a copy of the labels: ~10× the memory)."""
+    table = np.zeros(int(labels.max()) + 1, bool)
+    table[chosen] = True
+    table[0] = False
+    return table[labels]
 
 
 # --- the checks --------------------------------------------------------------------------------
@@ -322,7 +353,12 @@ def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, dis
                                  value=frac, limit=fmax))
 
     # ink stacking: process over / under metallic
-    process = job.cmyk().sum(axis=-1) * 100.0
+    process = np.zeros(job.shape, np.float32)  # c + m + y + k, plane by plane (not an H×W×4 stack)
+    for name in PROCESS_INKS:
+        plane = job.coverage(name)
+        if plane is not None:
+            process += plane
+    process *= 100.0
     policy = rules["overprint-policy"]
     first_process = next((i for i, s in enumerate(job.separations) if s.is_process), len(job.separations))
     tint_max = rules["metallic-overprint-max-percent"]
@@ -350,6 +386,7 @@ def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, dis
                                          f"process tint up to {float(process[heavy].max()):.0f} % over {s.name}: "
                                          f"above {tint_max:g} % the metal stops showing", heavy, dpi, page,
                                          [s.name], value=float(process[heavy].max()), limit=tint_max))
+    del process
 
     # resolution
     if is_pdf:
