@@ -103,7 +103,7 @@ DEFAULT_DPI = 300.0
 PDF_TIMEOUT_S = 300.0
 GS_TIMEOUT_S = PDF_TIMEOUT_S
 #: Address-space limit of the MuPDF worker process (MiB). MuPDF draws in strips, so the page size
-#: hardly matters (a B1 sheet at 300 dpi with spots peaks at ~0.2 GB in the worker); what needs room
+#: hardly matters (a B1 sheet at 300 dpi, CMYK + Gold, peaks at 57 MB RSS in the worker); what needs room
 #: is decoded images and MuPDF's resource store (256 MB by default). 2 GiB is four times what a
 #: heavy page needs and stops a nested-XObject or decompression bomb long before the machine swaps.
 MUPDF_MEMORY_MB = 2048.0
@@ -603,12 +603,17 @@ class _MupdfWorker:
         except OSError as e:
             self._errors.close()
             raise DeviceError(f"cannot start the MuPDF worker process ({e.strerror})") from None
+        try:  # a 1 MiB pipe (Linux's default limit for a user) wakes the reader 16× less than 64 KiB
+            import fcntl
+            fcntl.fcntl(self._proc.stdout.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        except OSError:
+            pass
 
     def start_page(self, number: int) -> None:
         """Give page ``number`` a fresh time budget."""
         self.page, self._left = number, self.timeout
 
-    def request(self, message: dict) -> tuple[dict, bytes]:
+    def request(self, message: dict) -> tuple[dict, bytearray]:
         """Send one request; its reply and payload (``InputError`` for the child's failures)."""
         if self._proc is None:
             raise RuntimeError("the MuPDF worker is closed")
@@ -656,12 +661,21 @@ class _MupdfWorker:
         del self._buffer[: end + 1]
         return line
 
-    def _read_exact(self, n: int) -> bytes:
-        while len(self._buffer) < n:
-            self._fill()
-        data = bytes(self._buffer[:n])
-        del self._buffer[:n]
-        return data
+    def _read_exact(self, n: int) -> bytearray:
+        """``n`` bytes, read straight into one buffer (a band is megabytes: no copies on the way)."""
+        out = bytearray(n)
+        view = memoryview(out)
+        k = min(len(self._buffer), n)
+        view[:k] = self._buffer[:k]
+        del self._buffer[:k]
+        fd = self._proc.stdout.fileno()
+        while k < n:
+            self._wait_readable()
+            got = os.readv(fd, [view[k:]])
+            if not got:
+                self._died()
+            k += got
+        return out
 
     def _died(self):
         """The child ended without a reply: out of memory outside MuPDF, a crash, or a bug in it."""
