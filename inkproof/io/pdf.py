@@ -12,9 +12,12 @@ where the text is (ISO 32000-1 §8.6.7 Overprint Control). Two engines:
   DeviceCMYK pixmaps carrying those separations, one strip of ``MUPDF_STRIP_ROWS`` rows at a time
   (what ``fz_new_pixmap_from_page_with_separations`` does for a whole page, per strip). Given a
   separations object, MuPDF's draw device simulates overprint (MuPDF's ``mutool draw -O 2`` "full
-  spot rendering" does the same). Pixmap samples are subtractive: 0 = no ink, 255 = solid.
-* ``"gs"`` — Ghostscript's ``tiffsep`` device in a child process: always ``-dSAFER``, a timeout
-  (``GS_TIMEOUT_S``), ``-dOverprint=/enable`` (tiffsep is a separation device: overprint is
+  spot rendering" does the same). Pixmap samples are subtractive: 0 = no ink, 255 = solid. The
+  drawing runs in a child process (``_mupdf_worker.py``) under ``RLIMIT_AS`` (``MUPDF_MEMORY_MB``)
+  and a time limit per page (``PDF_TIMEOUT_S``): a nested-XObject bomb is one error line.
+* ``"gs"`` — Ghostscript's ``tiffsep`` device in a child process: always ``-dSAFER`` with its
+  temporary folder and working directory in a private mode-0700 folder made for the run (``_run_gs``),
+  a timeout (``PDF_TIMEOUT_S``), ``-dOverprint=/enable`` (tiffsep is a separation device: overprint is
   carried out in its planes, not simulated in a composite), output in a temporary folder, plates
   (8-bit grey, 255 = no ink, as ``inkproof.io.tiff.read_plates`` reads them) decoded strip by
   strip and turned subtractive like MuPDF's, so both engines share one coverage formula. tiffsep names a plate ``p1(<ink>).tif`` and writes
@@ -25,6 +28,10 @@ where the text is (ISO 32000-1 §8.6.7 Overprint Control). Two engines:
   Names are recovered by decoding the escapes and checked against the ink list Ghostscript prints
   with ``-dPrintSpotCMYK`` (``%%SeparationColor: "Gold" …``); a plate that maps to no listed ink
   is an error, never a guess.
+
+Input must start with ``%PDF-`` at byte 0: Ghostscript runs anything else as PostScript, a
+program, which inkproof never runs. Whatever an engine warns about (a repaired cross-reference
+table, a colour space it cannot draw) becomes a note starting ``WARNING_PREFIX``: the proof shows it.
 
 Both engines: ``/All`` paints every plate and ``/None`` none (ISO 32000-1 §8.6.6.4), neither is a
 plate of its own; a DeviceN colorant named like a process ink (``/Cyan``) paints that process
@@ -343,7 +350,8 @@ def _check_file(path: Path) -> None:
         printable = head[:16].decode("latin-1").encode("unicode_escape").decode("ascii")
         if head.startswith(b"%!") or b"%PDF-" in head:
             raise InputError(f"not a PDF file: it does not start with %PDF- (starts with {printable!r}), "
-                             "so Ghostscript would run it as a PostScript program; PostScript is not read", path)
+                             "so Ghostscript would run it as a PostScript program; PostScript is not read "
+                             "(to proof it, convert it yourself: ps2pdf -dSAFER in.ps out.pdf)", path)
         raise InputError(f"not a PDF file (no %PDF- header; starts with {printable!r})", path)
     if b"%%EOF" not in tail:
         raise InputError(f"is a PDF, but truncated: no %%EOF marker at its end ({size} bytes)", path)
