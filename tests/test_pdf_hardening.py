@@ -209,6 +209,17 @@ def test_repaired_truncated_pdf_is_a_warning(tmp_path):
     assert len(warnings) == len(set(warnings))  # the worker's own repair is not reported twice
 
 
+@pytest.mark.parametrize("fraction", [0.05, 0.25, 0.5, 0.75, 0.9, 0.95])
+def test_a_truncated_pdf_is_an_error_or_a_warned_proof_never_a_silent_one(tmp_path, fraction):
+    path = _truncated(tmp_path, fraction)
+    try:
+        job = read_pdf(path, dpi=36)[0]
+    except InputError as e:
+        assert str(e).startswith(str(path)) and "\n" not in str(e)
+    else:
+        assert reader_warnings(job.notes), job.notes
+
+
 @pytest.mark.parametrize("stream", ["auto", "never"])
 def test_proof_of_a_page_that_lost_objects_says_so_on_stderr_and_in_its_settings(tmp_path, stream):
     path = _devicen_page(tmp_path / "devn65.pdf", 65)
