@@ -651,7 +651,7 @@ class _MupdfWorker:
         ready, _, _ = select.select([fd], [], [], max(0.0, self._left))
         self._left -= time.monotonic() - t0
         if not ready:
-            self.close(kill=True)
+            self.close()
             raise InputError(f"MuPDF did not finish page {self.page} within {self.timeout:g} s (the time "
                              "limit, --pdf-timeout); try a lower --dpi, or the gs engine", self.path)
 
@@ -700,8 +700,9 @@ class _MupdfWorker:
         last = text.splitlines()[-1] if text else f"exit status {code}"
         raise RuntimeError(f"the MuPDF worker failed on {self.path} page {self.page}: {last}")
 
-    def close(self, *, kill: bool = False) -> None:
-        """End the child: EOF on its stdin (it exits when idle), or ``kill`` (it is busy)."""
+    def close(self, *, kill: bool = True) -> None:
+        """End the child. It holds nothing to flush or delete, so it is killed (an orderly exit of
+        Python with PyMuPDF takes ~0.2 s); ``kill=False`` lets it see EOF and exit by itself."""
         proc, self._proc = self._proc, None
         if proc is not None:
             if kill:
@@ -789,21 +790,17 @@ def _warning_notes(warnings: Sequence[str], engine: str = "MuPDF") -> list[str]:
     return out
 
 
-def _render_mupdf(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float, memory_mb: float) -> list[Job]:
+def _render_mupdf(worker: _MupdfWorker, path: Path, doc: _DocInfo, dpi: float, box: Box) -> list[Job]:
     jobs = []
-    worker = _MupdfWorker(path, timeout, memory_mb)
-    try:
-        for info in doc.pages:
-            notes: list[str] = []
-            raster = _MupdfRaster(worker, info, dpi, path, notes)
-            try:
-                planes = _whole_planes(raster)
-                notes += _warning_notes(raster.take_warnings())
-            finally:
-                raster.close()
-            jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box))
-    finally:
-        worker.close()
+    for info in doc.pages:
+        notes: list[str] = []
+        raster = _MupdfRaster(worker, info, dpi, path, notes)
+        try:
+            planes = _whole_planes(raster)
+            notes += _warning_notes(raster.take_warnings())
+        finally:
+            raster.close()
+        jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box))
     return jobs
 
 
@@ -1162,7 +1159,14 @@ def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, 
     """
     path = Path(path)
     dpi = _check_options(path, engine, box, dpi)
-    doc = _read_structure(path, [page], box)
+    if engine != "gs":  # started first: its imports overlap the structure read
+        worker = _MupdfWorker(path, float(timeout), float(memory_mb))
+    try:
+        doc = _read_structure(path, [page], box)
+    except BaseException:
+        if engine != "gs":
+            worker.close()
+        raise
     info = doc.pages[0]
     notes: list[str] = []
     if engine == "gs":
@@ -1173,7 +1177,6 @@ def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, 
         except BaseException:
             run.close()
             raise
-    worker = _MupdfWorker(path, float(timeout), float(memory_mb))
     try:
         raster = _MupdfRaster(worker, info, dpi, path, notes, streamed=True)
         bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, worker.close)
@@ -1236,10 +1239,13 @@ def read_pdf(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | S
     """
     path = Path(path)
     dpi = _check_options(path, engine, box, dpi)
-    doc = _read_structure(path, pages, box)
     if engine == "gs":
-        return _render_gs(path, doc, dpi, box, float(timeout))
-    return _render_mupdf(path, doc, dpi, box, float(timeout), float(memory_mb))
+        return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout))
+    worker = _MupdfWorker(path, float(timeout), float(memory_mb))  # its imports overlap the structure read
+    try:
+        return _render_mupdf(worker, path, _read_structure(path, pages, box), dpi, box)
+    finally:
+        worker.close()
 
 
 def reader_warnings(notes: Sequence[str]) -> list[str]:
