@@ -989,7 +989,7 @@ class _GsRaster:
                 try:
                     tif = tifffile.TiffFile(f)
                     page = tif.pages.first
-                except tiffio._TIFF_ERRORS as e:
+                except (*tiffio._TIFF_ERRORS, IndexError) as e:  # IndexError: a plate with no page
                     raise InputError(f"page {number}: Ghostscript's plate {f.name!r} is unreadable "
                                      f"({tiffio._describe(e)})", path) from None
                 self._plates.append([self.inks.index(ink), tif, page, *self._layout(page, f)])
