@@ -105,7 +105,7 @@ def test_damaged_first_strip_is_one_line_on_stderr_with_nothing_from_libpng(tmp_
     start = card_tag(273).value[0]
     data[start + 2:start + 40] = bytes(range(38))  # past the zlib header: a bad deflate stream
     m = fuzz_helpers.Mutant(0, 0, "card", "strip 0 garbled", {"in/card.tif": bytes(data)}, "in/card.tif",
-                            ("proof", "{sandbox}/in/card.tif", "-o", "{sandbox}/out/proof.png"), "out/proof.png")
+                            ("proof", "{sandbox}/in/card.tif", "-o", "{sandbox}/out/proof.png", "--stream", "always"), "out/proof.png")
     (tmp_path / "sandbox").mkdir()
     outcome = fuzz_helpers.run_in_process(m, tmp_path / "sandbox", tmp_path)
     assert outcome.kind == "error", outcome.reason

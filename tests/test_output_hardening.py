@@ -283,7 +283,7 @@ def test_a_job_failing_in_its_first_band_prints_no_libpng_error(tmp_path, exampl
     data = bytearray(job.read_bytes())
     data[offset + 2: offset + count - 4] = bytes(count - 6)  # strip 0's deflate stream zeroed
     job.write_bytes(bytes(data))
-    done = cli("proof", job, "-o", tmp_path / "p.png", "--spot-names", "Gold")
+    done = cli("proof", job, "-o", tmp_path / "p.png", "--spot-names", "Gold", "--stream", "always")
     assert done.returncode == ExitStatus.BAD_INPUT
     # before: "libpng error: No IDATs written into file" on the line above (the abandoned PNG's close)
     assert one_error_line(done.stderr).startswith(f"inkproof: error: {job}: cannot decode strip 0")

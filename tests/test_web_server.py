@@ -569,8 +569,9 @@ def test_an_uploaded_hdr_needs_no_temporary_file(srv, monkeypatch, tmp_path):
     """OpenCV's imdecode writes a Radiance file to a temporary file first (OPENCV_TEMP_PATH or
     /tmp); with no temporary folder to write to, the upload must still decode — in memory."""
     face = srv.scene()["face_size"]
-    data = (ROOT / "profiles" / "environments" / "studio_small_03_1k.hdr").read_bytes()
-    preset = envmod.load_environment("studio", face_size=face)
+    path = ROOT / "profiles" / "environments" / "studio_small_03_1k.hdr"
+    data = path.read_bytes()
+    preset = envmod.load_environment(str(path), face_size=face)  # the file as read from disk (the preset turns it)
     monkeypatch.setenv("OPENCV_TEMP_PATH", str(tmp_path / "missing"))
     monkeypatch.setenv("TMPDIR", str(tmp_path / "missing"))
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "missing"))
