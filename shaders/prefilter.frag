@@ -1,9 +1,11 @@
 // prefilter.frag — one GGX-prefiltered level of the split sum (Karis 2013), docs/model.md §8
 // "Prefiltered environment":
 //
-//   LD(R) = Σ_l L_l · w_l / Σ_l w_l,   w_l = c · Ω_l / x²,   c = R·l,
+//   LD(R) = Σ_l L_l · w_l / Σ_l w_l,   c = R·l,
 //           x = (1 + c)/2 · (α² − 1) + 1   (= NoH²(α² − 1) + 1 with n = v = R, NoH² = (1 + c)/2),
-//   over the source texels l with c > cos_support (D ≥ ε·D_peak) and c > 0.
+//   the GGX weight c · Ω_l / x² split exactly into a core c · Ω_l · max(1/x² − 1/x_e², 0) over the
+//   source texels l with c > cos_support (x < x_e, D ≥ ε·D_peak) and a tail
+//   c · Ω_l · min(1/x², 1/x_e²) over every texel of a coarse level (16² faces) with c > 0.
 //
 // Mirrors inkproof/gloss/dfg.py prefilter_level_numpy (the dense reference: same weights, same
 // mask, normalised) evaluated only over the window of each source face the support cone can
@@ -28,6 +30,10 @@ uniform float uA2m1;          // α² − 1, α = PrefilterLevel.alpha
 uniform float uCosS;          // PrefilterLevel.cos_support
 uniform float uSinS;          // √(1 − cos_support²)
 uniform float uCosSkip;       // cos(acos(cos_support) + acos(1/√3)), or −2 when every face is reached
+uniform float uTailW;         // PrefilterLevel.tail_weight = 1/x_e² (0: no tail)
+uniform sampler2D uTail;      // box-mip level PrefilterLevel.tail_level, q × 6q (only read when uTailW > 0)
+uniform sampler2D uTailGeometry;  // its q × 6q directions and solid angles
+uniform int uTailSize;        // q
 
 out vec4 fragColor;
 
@@ -78,8 +84,24 @@ void main() {
                 float c = dot(R, geo.xyz);
                 if (c > uCosS && c > 0.0) {
                     float x = (1.0 + c) * 0.5 * uA2m1 + 1.0;
-                    float w = c * geo.w / (x * x);
+                    float w = c * geo.w * max(1.0 / (x * x) - uTailW, 0.0);
                     acc += w * texelFetch(uSource, p, 0).rgb;
+                    wsum += w;
+                }
+            }
+        }
+    }
+    if (uTailW > 0.0) {
+        // the tail min(1/x², 1/x_e²) over every texel of the coarse level facing R (c > 0)
+        for (int rr = 0; rr < 6 * uTailSize; ++rr) {
+            for (int cc = 0; cc < uTailSize; ++cc) {
+                ivec2 p = ivec2(cc, rr);
+                vec4 geo = texelFetch(uTailGeometry, p, 0);
+                float c = dot(R, geo.xyz);
+                if (c > 0.0) {
+                    float x = (1.0 + c) * 0.5 * uA2m1 + 1.0;
+                    float w = c * geo.w * min(1.0 / (x * x), uTailW);
+                    acc += w * texelFetch(uTail, p, 0).rgb;
                     wsum += w;
                 }
             }

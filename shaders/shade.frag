@@ -4,6 +4,7 @@
 //
 //   rgb_linear(p) = rgb_diffuse(p) · relief(p) + metallic(p) · specular(p; eye, environment)
 //   specular      = LD(mix(R, n, α²), r) · max(f0 · A(NoV, r) + B(NoV, r), 0)      (split sum)
+//                   · (1 + f0 · (1 / (A + B) − 1))       (multiple-scattering compensation)
 //   proof(p)      = encode(clamp(rgb_linear(p)))
 //
 // Mirrors, variable for variable:
@@ -237,7 +238,8 @@ vec3 shade(ivec2 texel) {
     // --- directional albedo f0·A + B (DFG table, Karis 2013) -----------------------------------
     vec2 AB = dfgLookup(NoV, r);
     vec3 f0 = vec3(f0rg, f0b_metallic.x);
-    vec3 spec = rad * max(f0 * AB.x + AB.y, vec3(0.0));
+    // multiple-scattering compensation 1 + f0·(1/E_ss − 1), E_ss = A + B (shading.energy_compensation)
+    vec3 spec = rad * max(f0 * AB.x + AB.y, vec3(0.0)) * (1.0 + f0 * (1.0 / max(AB.x + AB.y, 1e-4) - 1.0));
     return diffuse + metallic * spec;
 }
 

@@ -32,9 +32,39 @@ class TestWhiteFurnace:
         faces = np.ones((6, 32, 32, 3), np.float32)
         for f0 in (0.04, 1.0):
             out = reference_specular(normals=FLAT, views=VIEWS, f0=np.full((4, 3), f0),
-                                     roughness=np.full(4, roughness), environment=faces)
+                                     roughness=np.full(4, roughness), environment=faces, multiple_scattering=False)
             ab = dfg.directional_albedo_terms(VIEWS[:, 2], roughness, nodes_u=256, nodes_phi=32)
             np.testing.assert_allclose(out[:, 1], f0 * ab[:, 0] + ab[:, 1], rtol=FURNACE_RTOL)
+
+    @pytest.mark.parametrize("roughness", [0.15, 0.3, 0.5, 0.7, 1.0])
+    def test_white_metal_with_multiple_scattering_reflects_at_least_98_percent(self, roughness):
+        # Issue #12: single scattering loses 8–16 % at r = 0.5 and 41–69 % at r = 1 for f0 = 1; the
+        # compensated reference (the shading's own model) keeps ≥ 0.98 at every r ≤ 1.
+        faces = np.ones((6, 32, 32, 3), np.float32)
+        single = reference_specular(normals=FLAT, views=VIEWS, f0=np.ones((4, 3)), roughness=np.full(4, roughness),
+                                    environment=faces, multiple_scattering=False)
+        out = reference_specular(normals=FLAT, views=VIEWS, f0=np.ones((4, 3)), roughness=np.full(4, roughness),
+                                 environment=faces)
+        assert out.min() >= 0.98 and out.max() <= 1.0 + FURNACE_RTOL
+        if roughness >= 0.5:
+            assert single.max() < 0.93  # the loss the compensation gives back is real and large
+
+    @pytest.mark.parametrize("view_deg", [60.0, 75.0])
+    def test_grazing_view_of_a_sharp_lobe_is_resolved(self, view_deg):
+        # Issue #12: at r = 0.05, 75° the reference was −17 % (furnace 0.816 at a 256² cube), its
+        # sub-texels sized by α alone while the reflected lobe is 2α·NoV wide across the plane of
+        # incidence. Sized by α·NoV (subtexels_for) the furnace holds within 1 %.
+        t = np.radians(view_deg)
+        view = np.float32([[np.sin(t), 0, np.cos(t)]])
+        # (r = 0.1 on a 64² cube: the same texel-to-lobe ratio as r = 0.05 on 256², 16× cheaper;
+        # measured 0.814 × Mitsuba before the fix.)
+        faces = np.ones((6, 64, 64, 3), np.float32)
+        args = dict(normals=FLAT[:1], views=view, f0=np.ones((1, 3)), roughness=np.float32([0.1]),
+                    environment=faces, multiple_scattering=False)
+        exact = dfg.directional_albedo_terms(view[:, 2], 0.1, nodes_u=512, nodes_phi=32).sum()
+        assert abs(reference_specular(**args)[0, 0] / exact - 1) < 0.01
+        old_rule = reference.subtexels_for(0.1 ** 2, 64)  # sized by α alone
+        assert view_deg < 75 or abs(reference_specular(**args, subtexels=old_rule)[0, 0] / exact - 1) > 0.03
 
     def test_without_subdivision_a_narrow_lobe_is_not_resolved(self):
         # The reason for subtexels: at α = 0.01 on a 32² cube one sample per texel misses the

@@ -16,6 +16,7 @@ from inkproof.errors import InputError
 from inkproof.gloss.environment import Environment, Light
 from inkproof.gloss import dfg
 from inkproof.gloss.shading import (
+    energy_compensation,
     MIN_N_DOT_V,
     MIN_ROUGHNESS,
     RELIEF_MAX,
@@ -502,14 +503,27 @@ class TestSpecularMethods:
         env = uniform_environment(0.7, Light(unit([0.2, 0.3, 0.9]), np.float32([3, 2, 1]), 0.02))
         np.testing.assert_array_equal(self.shade(env), self.shade(env, method="paper-mip"))
 
-    def test_split_sum_white_furnace_is_the_dfg_table(self):
-        # A uniform environment prefilters to itself, so split-sum returns exactly the table's albedo.
+    def test_split_sum_white_furnace_is_the_compensated_dfg_table(self):
+        # A uniform environment prefilters to itself, so split-sum returns exactly the table's albedo
+        # times the multiple-scattering compensation (energy_compensation): at most 1 (f0 ≤ 1).
         shaded = self.shade(uniform_environment(1.0), method="split-sum")
         facing = np.einsum("ij,ij->i", self.normals, self.views) > 0
         NoV = np.clip(np.einsum("ij,ij->i", self.normals, self.views), 1e-4, 1)
-        expected = env_brdf_lut(self.f0, NoV, self.roughness)
+        expected = env_brdf_lut(self.f0, NoV, self.roughness) * energy_compensation(self.f0, NoV, self.roughness)
         np.testing.assert_allclose(shaded[facing], expected[facing], rtol=1e-5)
-        assert (shaded <= 1.0).all()
+        assert (shaded <= 1.0 + 1e-5).all()
+
+    @pytest.mark.parametrize("roughness", [0.045, 0.1, 0.2, 0.35, 0.5, 0.7, 0.85, 1.0])
+    def test_white_metal_in_the_white_furnace_reflects_everything(self, roughness):
+        # Issue #12: without compensation a white rough conductor lost 8–16 % at r = 0.5 and 41–69 %
+        # at r = 1; with it the furnace is ≥ 0.98 at every r ≤ 1 and every view (the DFG table's
+        # interpolation is the only error left).
+        NoV = np.linspace(0.05, 1.0, 20).astype(np.float32)
+        views = np.stack([np.sqrt(1 - NoV ** 2), np.zeros_like(NoV), NoV], -1).astype(np.float32)
+        shaded = specular(normals=np.tile(np.float32([0, 0, 1]), (20, 1)), views=views, f0=np.ones((20, 3), np.float32),
+                          roughness=np.full(20, roughness, np.float32), environment=uniform_environment(1.0),
+                          method="split-sum")
+        assert shaded.min() >= 0.98 and shaded.max() <= 1.0 + 1e-5
 
     def test_light_only_is_the_direct_term_and_methods_add_it_as_declared(self):
         light = Light(unit([0.1, 0.4, 0.9]), np.float32([6, 5, 4]), 0.03)
@@ -528,11 +542,13 @@ class TestSpecularMethods:
                                           with_light if spec.direct_light else without)
 
     def test_paper_mip_dfg_differs_from_paper_mip_only_by_the_albedo(self):
+        # …the compensated DFG albedo (the DFG methods add the multiple-scattering factor).
         env = environment(np.random.default_rng(16).uniform(0, 1, (6, FACE_SIZE, FACE_SIZE, 3)).astype(np.float32))
         a = self.shade(env, method="paper-mip", direct_light=False)
         b = self.shade(env, method="paper-mip-dfg", direct_light=False)
         NoV = np.clip(np.einsum("ij,ij->i", self.normals, self.views), 1e-4, 1)
-        ratio = env_brdf_lut(self.f0, NoV, self.roughness) / env_brdf_approx(self.f0, NoV, self.roughness)
+        ratio = (env_brdf_lut(self.f0, NoV, self.roughness) * energy_compensation(self.f0, NoV, self.roughness)
+                 / env_brdf_approx(self.f0, NoV, self.roughness))
         np.testing.assert_allclose(b, a * ratio, rtol=1e-4)
 
     @pytest.mark.parametrize("method", sorted(SPECULAR_METHODS))

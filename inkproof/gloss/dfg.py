@@ -182,14 +182,23 @@ SOURCE_TEXELS_PER_ALPHA = 0.5
 PREFILTER_EPSILON = 1e-3
 
 
+#: Face of the box-mip level the tail of the GGX weight is summed from (``PrefilterLevel``): 16²
+#: texels (5.6°) over the whole hemisphere, 1536 texels per output texel.
+PREFILTER_TAIL_FACE = 16
+
+
 @dataclass(frozen=True)
 class PrefilterLevel:
-    """Geometry of one filtered level: α, output face size, source mip level, support cosine."""
+    """Geometry of one filtered level: α, output face size, source mip level, support cosine, and
+    the tail: its weight cap ``tail_weight`` = 1/x_e² (0: no tail, the core reaches the horizon)
+    and its box-mip level ``tail_level``."""
 
     alpha: float
     face_size: int
     source_level: int
     cos_support: float
+    tail_weight: float = 0.0
+    tail_level: int = 0
 
 
 @dataclass(frozen=True)
@@ -304,12 +313,15 @@ def prefilter_plan(face_size: int, steps: int = PREFILTER_STEPS, max_face: int =
         # D / D_peak = α⁴ / x², x = NoH²(α² − 1) + 1  →  NoH² at the edge of the support
         a2 = alpha * alpha
         x_edge = a2 / math.sqrt(epsilon)
+        tail_weight = 0.0
         if x_edge >= 1.0 or a2 >= 1.0:
             cos_support = 0.0  # the whole hemisphere around R
         else:
             noh2 = (1.0 - x_edge) / (1.0 - a2)
             cos_support = max(0.0, 2.0 * noh2 - 1.0)
-        plan.append(PrefilterLevel(alpha, out, source_level, cos_support))
+            tail_weight = 1.0 / (x_edge * x_edge)
+        tail_level = min(n_levels - 1, max(0, int(round(math.log2(face_size / PREFILTER_TAIL_FACE)))))
+        plan.append(PrefilterLevel(alpha, out, source_level, cos_support, tail_weight, tail_level))
     return tuple(plan)
 
 
@@ -323,11 +335,14 @@ def _geometry(n: int) -> tuple[np.ndarray, np.ndarray]:
     return dirs, omega
 
 
-def prefilter_level_numpy(source: np.ndarray, level: PrefilterLevel, *, chunk: int = 2048) -> np.ndarray:
+def prefilter_level_numpy(source: np.ndarray, level: PrefilterLevel, *, chunk: int = 2048,
+                          tail_source: np.ndarray | None = None) -> np.ndarray:
     """One filtered level by dense numpy (every source texel for every output texel, masked to
-    the support): the reference the numba kernel is tested against, and the fallback.
+    the support; plus the tail from ``tail_source`` when the level has one): the reference the
+    numba kernel is tested against, and the fallback.
 
-    Domain: ``source`` (6, m, m, 3) float32 radiance (a box-mip level). Range: (6, n, n, 3) float32.
+    Domain: ``source`` (6, m, m, 3), ``tail_source`` (6, q, q, 3) float32 radiance (box-mip
+    levels ``level.source_level`` and ``level.tail_level``). Range: (6, n, n, 3) float32.
     """
     m = source.shape[1]
     n = level.face_size
@@ -337,12 +352,27 @@ def prefilter_level_numpy(source: np.ndarray, level: PrefilterLevel, *, chunk: i
     radiance = source.reshape(-1, 3).astype(np.float32)
     out_dirs = _geometry(n)[0].reshape(3, -1).T
     a2 = np.float32(level.alpha ** 2)
+    tail_w = np.float32(level.tail_weight if tail_source is not None else 0.0)
+    if tail_w > 0:
+        q = tail_source.shape[1]
+        tail_dirs, tail_omega = _geometry(q)
+        tail_L = tail_dirs.reshape(3, -1)
+        tail_omega = np.broadcast_to(tail_omega, (6, q, q)).reshape(-1).astype(np.float32)
+        tail_radiance = tail_source.reshape(-1, 3).astype(np.float32)
+    one, half, zero = np.float32(1), np.float32(0.5), np.float32(0)
     out = np.empty((out_dirs.shape[0], 3), np.float32)
     for i in range(0, out_dirs.shape[0], chunk):
         c = out_dirs[i:i + chunk] @ L  # cos θ between R and l
-        x = (np.float32(1) + c) * np.float32(0.5) * (a2 - np.float32(1)) + np.float32(1)
-        w = np.where((c > np.float32(level.cos_support)) & (c > 0), c * omega / (x * x), np.float32(0))
-        out[i:i + chunk] = (w @ radiance) / w.sum(axis=1, keepdims=True)
+        x = (one + c) * half * (a2 - one) + one
+        core = np.maximum(one / (x * x) - tail_w, zero)
+        w = np.where((c > np.float32(level.cos_support)) & (c > 0), c * omega * core, zero)
+        acc, wsum = w @ radiance, w.sum(axis=1, keepdims=True)
+        if tail_w > 0:
+            c = out_dirs[i:i + chunk] @ tail_L
+            x = (one + c) * half * (a2 - one) + one
+            w = np.where(c > 0, c * tail_omega * np.minimum(one / (x * x), tail_w), zero)
+            acc, wsum = acc + w @ tail_radiance, wsum + w.sum(axis=1, keepdims=True)
+        out[i:i + chunk] = acc / wsum
     return out.reshape(6, n, n, 3)
 
 
@@ -394,10 +424,11 @@ def prefilter_environment(environment: Environment, *, engine: str = "auto",
     levels = [np.asarray(environment.levels[0], np.float32)]
     for level in levels_plan:
         source = environment.levels[level.source_level]
+        tail = environment.levels[level.tail_level] if level.tail_weight > 0 else None
         if use_numba:
-            filtered = kernel.prefilter_level(source, level)
+            filtered = kernel.prefilter_level(source, level, tail)
         else:
-            filtered = prefilter_level_numpy(source, level)
+            filtered = prefilter_level_numpy(source, level, tail_source=tail)
         levels.append(filtered)
     for level in levels[1:]:
         level.flags.writeable = False

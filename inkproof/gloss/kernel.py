@@ -12,6 +12,7 @@ loop — square roots are instructions, the level and DFG lookups are tables)::
     rad    = trilinear cube lookup of R at level(r)     face picked with selects (OpenGL 4.6
                                                         table 8.19, as environment.py)
     spec   = rad · (f0 · A + B)                         DFG table, or Karis's fit (paper-mip)
+             · (1 + f0 (1/(A + B) − 1))                 DFG: multiple-scattering compensation
            + D · V · F · NoL · E_light                  if the method adds the light
     out[index] += metallic · spec
 
@@ -96,8 +97,15 @@ def pick_engine(engine: str) -> bool:
 # ----------------------------------------------------------------------------------------------
 
 
-def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_s, cos_skip, major, sc, tc):
-    """out (3, 6, n, n); out_dirs (3, 6, n, n); src_dirs, src_rgb (3, 6, m, m); omega (m, m).
+def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_s, cos_skip, major, sc, tc,
+                      tail_w, tail_dirs, tail_rgb, tail_omega):
+    """out (3, 6, n, n); out_dirs (3, 6, n, n); src_dirs, src_rgb (3, 6, m, m); omega (m, m);
+    tail_dirs, tail_rgb (3, 6, q, q), tail_omega (q, q): the coarse source of the tail.
+
+    The GGX weight split into a core with compact support and a broad tail (``dfg`` module
+    docstring), both exact: core c Ω max(1/x² − tail_w, 0) over the window below, tail
+    c Ω min(1/x², tail_w) over every texel of the coarse source with c > 0 (tail_w = 0: no tail,
+    the plain weight c Ω / x² over the window).
 
     For each output texel R and source face g, the texels whose (s, t) cell can meet the cone
     θ ≤ θs around R: the face coordinate u = l·SC / l·MA of a direction on the cone's rim
@@ -109,6 +117,7 @@ def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_
     """
     n = out.shape[2]
     m = src_dirs.shape[2]
+    q = tail_dirs.shape[2]
     fm = np.float64(m)
     half = np.float32(0.5)
     one = np.float32(1.0)
@@ -163,12 +172,34 @@ def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_
                     for cc in range(width):
                         c = fx * dx[cc] + fy * dy[cc] + fz * dz[cc]
                         x = (one + c) * half * a2m1 + one
-                        w = c * om[cc] / (x * x)
+                        w = c * om[cc] * max(one / (x * x) - tail_w, zero)
                         w = w if c > cos_s else zero
                         acc_r += w * lr[cc]
                         acc_g += w * lg[cc]
                         acc_b += w * lb[cc]
                         wsum += w
+            if tail_w > zero:
+                fx = np.float32(rx)
+                fy = np.float32(ry)
+                fz = np.float32(rz)
+                for g in range(6):
+                    for rr in range(q):
+                        dx = tail_dirs[0, g, rr]
+                        dy = tail_dirs[1, g, rr]
+                        dz = tail_dirs[2, g, rr]
+                        om = tail_omega[rr]
+                        lr = tail_rgb[0, g, rr]
+                        lg = tail_rgb[1, g, rr]
+                        lb = tail_rgb[2, g, rr]
+                        for cc in range(q):
+                            c = fx * dx[cc] + fy * dy[cc] + fz * dz[cc]
+                            x = (one + c) * half * a2m1 + one
+                            w = c * om[cc] * min(one / (x * x), tail_w)
+                            w = w if c > zero else zero
+                            acc_r += w * lr[cc]
+                            acc_g += w * lg[cc]
+                            acc_b += w * lb[cc]
+                            wsum += w
             inv = one / wsum
             out[0, f, row, col] = acc_r * inv
             out[1, f, row, col] = acc_g * inv
@@ -179,9 +210,10 @@ def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_
 _FACE_HALF_ANGLE = math.acos(1 / math.sqrt(3))
 
 
-def prefilter_level(source: np.ndarray, level) -> np.ndarray:
+def prefilter_level(source: np.ndarray, level, tail_source: np.ndarray | None = None) -> np.ndarray:
     """One filtered level (``dfg.PrefilterLevel``) from a box-mip ``source`` (6, m, m, 3)
-    float32, by the numba kernel. Range: (6, n, n, 3) float32 (same as
+    float32 and, when the level has a tail (``level.tail_weight > 0``), the coarse box-mip level
+    ``tail_source`` (6, q, q, 3), by the numba kernel. Range: (6, n, n, 3) float32 (same as
     ``dfg.prefilter_level_numpy`` to float32 rounding)."""
     from inkproof.gloss.dfg import _geometry
 
@@ -198,8 +230,17 @@ def prefilter_level(source: np.ndarray, level) -> np.ndarray:
     sin_s = float(np.sqrt(max(0.0, 1.0 - cos_s * cos_s)))
     reach = math.acos(min(1.0, max(-1.0, cos_s))) + _FACE_HALF_ANGLE
     cos_skip = math.cos(reach) if reach < math.pi else -2.0
+    tail_w = float(level.tail_weight) if tail_source is not None else 0.0
+    if tail_w > 0:
+        q = tail_source.shape[1]
+        tail_dirs, tail_omega = _geometry(q)
+        tail_rgb = np.ascontiguousarray(np.moveaxis(np.asarray(tail_source, np.float32), -1, 0))
+    else:
+        tail_dirs, tail_omega = _geometry(1)
+        tail_rgb = np.zeros((3, 6, 1, 1), np.float32)
     kernels["prefilter"](out, out_dirs, src_dirs, src_rgb, omega, np.float32(level.alpha ** 2 - 1.0),
-                         np.float32(cos_s), sin_s, cos_skip, _MAJOR, _SC, _TC)
+                         np.float32(cos_s), sin_s, cos_skip, _MAJOR, _SC, _TC,
+                         np.float32(tail_w), tail_dirs, tail_rgb, tail_omega)
     return np.ascontiguousarray(np.moveaxis(out, 0, -1))
 
 
@@ -379,6 +420,11 @@ def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_m
             spec_r = rad_r * max(f0r * A + B, zero)
             spec_g = rad_g * max(f0g * A + B, zero)
             spec_b = rad_b * max(f0b * A + B, zero)
+            if albedo_mode == 1:  # shading.energy_compensation: 1 + f0 (1/E_ss − 1), E_ss = A + B
+                inv_e = one / max(A + B, np.float32(1e-4)) - one
+                spec_r *= one + f0r * inv_e
+                spec_g *= one + f0g * inv_e
+                spec_b *= one + f0b * inv_e
             # --- dominant light ----------------------------------------------------------
             if light_on:
                 nol_signed = nx * lx + ny * ly + nz * lz

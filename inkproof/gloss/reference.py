@@ -5,12 +5,14 @@ every texel of the environment's finite level-0 cube map, and the accuracy scene
     L_o(v) = Σ_t  f_r(n, v, l_t) · NoL_t · L_t · Ω_t        over all 6 n² texels t with NoL_t > 0
 
 f_r = D_GGX · V_SmithGGXCorrelated · F_Schlick, the same terms (and the same floors) as
-:mod:`inkproof.gloss.shading`; l_t is the direction through the texel centre, Ω_t its exact solid
+:mod:`inkproof.gloss.shading`, times its multiple-scattering compensation
+(``shading.energy_compensation``, a factor per pixel) unless ``multiple_scattering=False``; l_t is the direction through the texel centre, Ω_t its exact solid
 angle (``cube_texel_solid_angles``), L_t its radiance. The environment is taken as piecewise
 constant over each texel, and that is the whole truth: the sum is its exact integral, up to the
 quadrature of f_r over each texel. Where the lobe is narrow against a texel the texel is split into
 s × s subtexels (centres and exact solid angles of the cube with n·s texels, each with its parent's
-radiance), s = ⌈π / (2 n α)⌉ (subtexels no wider than α at a face's centre), at most
+radiance), s = ⌈π / (2 n α NoV)⌉ (subtexels no wider than α·NoV at a face's centre: the lobe
+is compressed across the plane of incidence at grazing view, :func:`subtexels_for`), at most
 ``MAX_SUBTEXELS``. Measured by the white furnace (uniform radiance 1: the sum must equal the DFG
 integral f0·A + B): within ``FURNACE_RTOL`` for α ≥ π / (2 n · MAX_SUBTEXELS) … see
 tests/test_reference.py. Deterministic, no sampling; chunked over pixels and texels
@@ -40,8 +42,9 @@ from inkproof.gloss.environment import (
     environment_from_frame,
 )
 
-#: Largest subdivision of a texel per axis (cost grows as s²).
-MAX_SUBTEXELS = 4
+#: Largest subdivision of a texel per axis (cost grows as s²): enough for r = 0.05 at 75° on a
+#: 128² cube (s = 16; at 256², s = 8).
+MAX_SUBTEXELS = 16
 #: Pixel × texel pairs evaluated at once (~25 float32 temporaries of this size: ≈ 100 MB at 2^20).
 CHUNK_PAIRS = 1 << 20
 #: White-furnace agreement of the reference with the DFG integral where its subdivision
@@ -49,9 +52,16 @@ CHUNK_PAIRS = 1 << 20
 FURNACE_RTOL = 5e-3
 
 
-def subtexels_for(alpha: float, face_size: int) -> int:
-    """Subdivision per axis of a level-0 texel for a lobe of α (module docstring)."""
-    return int(min(MAX_SUBTEXELS, max(1, math.ceil(math.pi / (2 * face_size * max(alpha, 1e-6))))))
+def subtexels_for(alpha: float, face_size: int, NoV: float = 1.0) -> int:
+    """Subdivision per axis of a level-0 texel for a lobe of α seen at ``NoV`` (module docstring).
+
+    The reflected lobe is ≈ 2α wide in the plane of incidence but only ≈ 2α·VoH across it
+    (l = 2 (v·h) h − v: tilting h by δ out of that plane moves l by 2 (v·h) δ; the solid angle
+    shrinks by dω_l / dω_h = 4 VoH, Walter et al. 2007 eq. 14) and VoH ≈ NoV around the mirror
+    direction, so sub-texels are at most α·NoV wide (α at normal view).
+    """
+    width = max(alpha, 1e-6) * min(1.0, max(float(NoV), 1e-3))
+    return int(min(MAX_SUBTEXELS, max(1, math.ceil(math.pi / (2 * face_size * width)))))
 
 
 def _faces(environment) -> np.ndarray:
@@ -72,7 +82,7 @@ def _texels(faces: np.ndarray, s: int):
 
 
 def reference_specular(*, normals, views, f0, roughness, environment, include_light: bool = False,
-                       subtexels: int | None = None) -> np.ndarray:
+                       subtexels: int | None = None, multiple_scattering: bool = True) -> np.ndarray:
     """Exact outgoing specular radiance of each pixel (module docstring).
 
     ==========  ======================================================================
@@ -80,7 +90,9 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
                 [0, 1]; ``roughness`` (N,) perceptual, clamped as by ``shading``;
                 ``environment``: an ``Environment`` (its level 0 and, with
                 ``include_light``, its light) or (6, n, n, 3) faces; ``subtexels``: fixed
-                subdivision, or None for :func:`subtexels_for` per pixel
+                subdivision, or None for :func:`subtexels_for` per pixel;
+                ``multiple_scattering``: times ``shading.energy_compensation`` as the
+                DFG methods shade (False: the single-scatter integral alone)
     Range       (N, 3) float32 linear RGB radiance ≥ 0; 0 where n·v ≤ 0
     ==========  ======================================================================
     """
@@ -95,7 +107,7 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
     facing = NoV_signed > 0
     NoV = np.clip(NoV_signed, shading.MIN_N_DOT_V, 1).astype(np.float32)
     if subtexels is None:
-        s_of = np.array([subtexels_for(a, n0) for a in (r.astype(np.float64) ** 2)])
+        s_of = np.array([subtexels_for(a, n0, c) for a, c in zip(r.astype(np.float64) ** 2, NoV)])
     else:
         s_of = np.full(count, int(subtexels))
     out = np.zeros((count, 3), np.float64)
@@ -131,6 +143,8 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
                 acc_fc += (wFc @ L).astype(np.float64)
                 acc_f0 += ((w - wFc) @ L).astype(np.float64)
             out[sel] = ff * acc_f0 + acc_fc
+    if multiple_scattering:
+        out *= shading.energy_compensation(f0, NoV, r)
     if include_light and isinstance(environment, Environment):
         out += shading.direct_light_term(nrm, v, f0, r, environment.light, NoV) * facing[:, None]
     return out.astype(np.float32)

@@ -293,6 +293,33 @@ def env_brdf_lut(f0, NoV, roughness) -> np.ndarray:
     return np.maximum(_f32(f0) * A[..., None] + B[..., None], np.float32(0.0)).astype(np.float32)
 
 
+def energy_compensation(f0, NoV, roughness) -> np.ndarray:
+    """Multiple-scattering energy compensation of the single-scatter specular lobe (Fdez-Agüera
+    2019's single-factor form of Kulla & Conty 2017, as Filament §4.7.2 and three.js use it)::
+
+        c = 1 + f0 · (1 / E_ss(NoV, r) − 1),   E_ss = A + B   (the DFG albedo with F = 1)
+
+    A microfacet BRDF with one bounce loses the light that hits a second facet: a white (f0 = 1)
+    conductor reflects only E_ss < 1 of it (8–16 % lost at r = 0.5, 41–69 % at r = 1, measured by
+    the white furnace in tests/test_reference.py). Scaling the lobe by c gives a white conductor
+    an albedo of exactly 1 and a coloured one f0-weighted extra energy (each bounce tinted by f0).
+
+    ==========  ======================================================================
+    Domain      ``f0`` (..., 3) linear RGB in [0, 1]; ``NoV`` (...) in [0, 1];
+                ``roughness`` perceptual r, clamped to [MIN_ROUGHNESS, 1]
+    Range       (..., 3) float32 in [1, 1/E_ss]; 1 where f0 = 0
+    ==========  ======================================================================
+
+    >>> bool(np.allclose(env_brdf_lut(np.ones(3), 1.0, 1.0) * energy_compensation(np.ones(3), 1.0, 1.0), 1.0))
+    True
+    """
+    from inkproof.gloss.dfg import dfg_lookup
+
+    A, B = dfg_lookup(_f32(NoV), _clamp_roughness(roughness))
+    e_ss = np.maximum(A + B, np.float32(1e-4))[..., None]
+    return (np.float32(1.0) + _f32(f0) * (np.float32(1.0) / e_ss - np.float32(1.0))).astype(np.float32)
+
+
 def _view_per_pixel(positions_mm: np.ndarray, eye_mm: np.ndarray, target_mm: np.ndarray) -> np.ndarray:
     return _normalize(eye_mm - positions_mm)
 
@@ -460,7 +487,10 @@ def specular(*, normals, views, f0, roughness, environment: Environment,
             if level_selection == "nearest":
                 level = np.floor(np.asarray(level, np.float32) + np.float32(0.5))
             radiance = _f32(environment.sample(reflected, level))
-        albedo = env_brdf_lut(f0, NoV, roughness) if spec.dfg else env_brdf_approx(f0, NoV, roughness)
+        if spec.dfg:  # the DFG albedo, compensated for multiple scattering (energy_compensation)
+            albedo = env_brdf_lut(f0, NoV, roughness) * energy_compensation(f0, NoV, roughness)
+        else:
+            albedo = env_brdf_approx(f0, NoV, roughness)
         rgb_linear = radiance * albedo
 
     if spec.direct_light:

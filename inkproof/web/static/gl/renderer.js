@@ -290,7 +290,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     state.n0 = n0;
     state.plan = plan;
     state.alphas = [0, ...plan.map((l) => l.alpha)];
-    const maxSource = plan.reduce((a, l) => Math.max(a, l.source_level), 0);
+    const maxSource = plan.reduce((a, l) => Math.max(a, l.source_level, l.tail_level), 0);
     state.boxLevels = [];
     for (let k = 0; k <= maxSource; k++) state.boxLevels.push(floatTexture(cubeFormat, n0 >> k, 6 * (n0 >> k)));
     // Prefiltered atlas: level 0 (the unfiltered environment, α = 0) then each plan level, stacked,
@@ -302,8 +302,9 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     state.atlas = floatTexture(cubeFormat, Math.max(...sizes) + 2, y);
     state.layout = { sizes, ys, log2Alpha: state.alphas.map((a) => (a > 0 ? Math.log2(a) : 0)) };
     for (const l of plan) {
-      const m = n0 >> l.source_level;
-      if (!state.geometry.has(m)) state.geometry.set(m, texture(m, 6 * m, gl.RGBA32F, gl.RGBA, gl.FLOAT, cubeGeometry(m)));
+      for (const m of [n0 >> l.source_level, n0 >> l.tail_level]) {
+        if (!state.geometry.has(m)) state.geometry.set(m, texture(m, 6 * m, gl.RGBA32F, gl.RGBA, gl.FLOAT, cubeGeometry(m)));
+      }
     }
     state.computed = plan.map(() => [null, null, null, null, null, null]);
     // A new chain: level 0 again from the frame, or the preset cube again if it has this size
@@ -522,9 +523,11 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       }
       if (!scissors.length) return;
       const m = state.n0 >> level.source_level;
+      const q = state.n0 >> level.tail_level;
       const win = supportWindow(level.cos_support);
       pass('prefilter', state.atlas, [0, y, n + 2, 6 * (n + 2)],
-        [['uSource', state.boxLevels[level.source_level]], ['uGeometry', state.geometry.get(m)]], (u) => {
+        [['uSource', state.boxLevels[level.source_level]], ['uGeometry', state.geometry.get(m)],
+          ['uTail', state.boxLevels[level.tail_level]], ['uTailGeometry', state.geometry.get(q)]], (u) => {
           gl.uniform1i(u.uSourceSize, m);
           gl.uniform1i(u.uOutSize, n);
           gl.uniform1i(u.uOutY, y);
@@ -532,6 +535,8 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
           gl.uniform1f(u.uCosS, win.cosS);
           gl.uniform1f(u.uSinS, win.sinS);
           gl.uniform1f(u.uCosSkip, win.cosSkip);
+          gl.uniform1f(u.uTailW, level.tail_weight);
+          gl.uniform1i(u.uTailSize, q);
         }, scissors);
       drew = true;
     });

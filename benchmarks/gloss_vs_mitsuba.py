@@ -1,0 +1,229 @@
+"""The gloss layer against an independent renderer, Mitsuba 3 (docs/model.md §8, "Against Mitsuba").
+
+    .venv/bin/python benchmarks/gloss_vs_mitsuba.py [--quick] [--out DIR] [--face N]
+
+A flat patch of gold ink (f0 of profiles/inks/metallic.toml, diffuse and metal_fraction as the
+accuracy scene) over roughness {0.05, 0.1, 0.2, 0.35, 0.5, 0.7} × view {0°, 30°, 60°, 75°} (in the
+x–z plane, towards +x) × environment {the presets studio, studio_bulbs, office, overcast, and the
+cube of the 8-bit webcam frame examples/frames/webcam-head-left.jpg}, each at a ``--face`` cube
+(default 128). Mitsuba (``inkproof.gloss.mitsuba_reference``: ``envmap`` from the same cube,
+``radiancemeter`` at the eye, ``path`` integrator, the same D, G₂, Schlick F and the
+multiple-scattering factor as the shading) gives the truth; per cell:
+
+* ``ratio_reference`` / ``ratio_default``: luminance (Rec. 709 Y) of the exact reference
+  (``reference.reference_specular``) and of the default method (``split-sum``,
+  ``shading.specular``, whose fused kernel is tested equal) over Mitsuba's;
+* ``de00_default``: displayed ΔE00 of the default against Mitsuba — diffuse + metal_fraction ·
+  specular, the hue clamp and the sRGB encode as ``reference.scene_lab`` (no 8-bit rounding);
+* ``noise``: Mitsuba's relative standard error (independent passes).
+
+Also (full mode) Schlick against the conductor Fresnel of the ink's n + ik: Mitsuba with the exact
+conductor F as the truth, ΔE00 of Mitsuba-with-Schlick (i.e. the best any Schlick shading can
+do) per cell; and the shade time of the default (``kernel.add_gloss``, 512 × 384 fully metallic,
+best of several frames), which must stay ≤ 6 ms (the live target).
+
+Targets (issue #12): reference within 2 % of Mitsuba; default within 0.9–1.1 for r ≤ 0.5 with
+ΔE00 mean ≤ 1.0, p95 ≤ 2.5. ``--quick``: studio and the webcam frame, 64² cubes, fewer samples
+(≈ 1 min). Writes ``DIR/gloss_vs_mitsuba.csv`` and ``.png`` (ratio against roughness per view),
+prints a table and one JSON object as the last line. Needs the bench extra (matplotlib, mitsuba).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from _common import require_matplotlib  # noqa: E402  (benchmarks/_common.py)
+
+from inkproof.gloss import kernel, mitsuba_reference, reference, shading  # noqa: E402
+from inkproof.gloss.environment import environment_from_frame, environment_from_preset  # noqa: E402
+
+ROUGHNESS = (0.05, 0.1, 0.2, 0.35, 0.5, 0.7)
+VIEWS_DEG = (0.0, 30.0, 60.0, 75.0)
+PRESETS = ("studio", "studio_bulbs", "office", "overcast")
+WEBCAM = "webcam-head-left"
+GOLD = reference.SCENE_INKS["gold"]
+#: Gold n + ik at 650 / 550 / 450 nm (R, G, B), Johnson & Christy 1972 (profiles/inks/metallic.toml).
+GOLD_ETA = (0.156, 0.424, 1.383)
+GOLD_K = (3.602, 2.472, 1.915)
+REC709_Y = np.array([0.2126, 0.7152, 0.0722])
+
+
+def environments(names, face: int):
+    for name in names:
+        if name == WEBCAM:
+            yield name, environment_from_frame(reference.default_frame(), face_size=face)
+        else:
+            yield name, environment_from_preset(name, face_size=face)
+
+
+def displayed_lab(spec_rgb: np.ndarray) -> np.ndarray:
+    """CIELAB of the gold patch as displayed (``reference.scene_lab``) for specular (N, 3)."""
+    from inkproof.color.icc import lab_to_display
+
+    n = len(spec_rgb)
+    diffuse = lab_to_display(np.float32([GOLD[0]]), "sRGB").astype(np.float32)
+    patch = types.SimpleNamespace(rgb_diffuse=np.repeat(diffuse, n, 0), metallic=np.full(n, GOLD[2], np.float32))
+    return reference.scene_lab(patch, np.asarray(spec_rgb, np.float32))
+
+
+def view_vector(theta_deg: float) -> np.ndarray:
+    t = np.radians(theta_deg)
+    return np.array([np.sin(t), 0.0, np.cos(t)], np.float32)
+
+
+def measure(env, patch, *, spp: int, passes: int, conductor: bool) -> list[dict]:
+    f0 = np.float32(GOLD[1])
+    rows = []
+    views = np.array([view_vector(t) for t in VIEWS_DEG])
+    for r in ROUGHNESS:
+        n = len(views)
+        args = dict(normals=np.tile(np.float32([0, 0, 1]), (n, 1)), views=views, f0=np.tile(f0, (n, 1)),
+                    roughness=np.full(n, r, np.float32))
+        ref = reference.reference_specular(**args, environment=env)
+        default = shading.specular(**args, environment=env, method="split-sum")
+        for i, theta in enumerate(VIEWS_DEG):
+            truth, se = patch.radiance(view=views[i], roughness=r, f0=f0, spp=spp, passes=passes, seed=i)
+            row = {"roughness": r, "view_deg": theta, "mitsuba_Y": float(truth @ REC709_Y),
+                   "noise": float((se @ REC709_Y) / max(truth @ REC709_Y, 1e-12)),
+                   "ratio_reference": float(ref[i] @ REC709_Y / (truth @ REC709_Y)),
+                   "ratio_default": float(default[i] @ REC709_Y / (truth @ REC709_Y))}
+            lab = displayed_lab(np.stack([truth, default[i], ref[i]]))
+            row["de00_default"] = float(reference.delta_e00(lab[1], lab[0]))
+            row["de00_reference"] = float(reference.delta_e00(lab[2], lab[0]))
+            if conductor:
+                exact, _ = patch.radiance(view=views[i], roughness=r, bsdf="conductor", eta=GOLD_ETA, k=GOLD_K,
+                                          spp=spp, passes=passes, seed=i)
+                lab = displayed_lab(np.stack([exact, truth]))
+                row["de00_schlick_vs_conductor"] = float(reference.delta_e00(lab[1], lab[0]))
+                row["ratio_schlick_vs_conductor"] = float(truth @ REC709_Y / (exact @ REC709_Y))
+            rows.append(row)
+    return rows
+
+
+def shade_ms(face: int, repeats: int) -> float:
+    from live_fps import page_pixels  # benchmarks/live_fps.py: the gold test page
+
+    from _common import best_of
+
+    env = environment_from_frame(reference.default_frame(), face_size=face)
+    px = page_pixels(384, 512, 72.0)
+    buf = np.zeros((384 * 512, 3), np.float32)
+    kernel.add_gloss(buf, px, env, (-149.0, 141.0, 647.0))
+    return 1e3 * best_of(lambda: kernel.add_gloss(buf, px, env, (-149.0, 141.0, 647.0)), repeats)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    parser.add_argument("--face", type=int, default=None)
+    args = parser.parse_args(argv)
+    require_matplotlib(__file__)
+    if not mitsuba_reference.available():
+        raise SystemExit("gloss_vs_mitsuba.py: needs mitsuba: make bench (or pip install -e '.[bench]')")
+    quick = args.quick
+    face = args.face or (64 if quick else 128)
+    names = ("studio", WEBCAM) if quick else PRESETS + (WEBCAM,)
+    spp, passes = (4096, 4) if quick else (8192, 8)
+    console = Console(stderr=True)
+    rows = []
+    start = time.perf_counter()
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TimeElapsedColumn(), console=console) as progress:
+        task = progress.add_task("Mitsuba vs gloss", total=len(names))
+        for name, env in environments(names, face):
+            progress.update(task, description=f"{name} ({face}²)")
+            patch = mitsuba_reference.MitsubaPatch(env.levels[0])
+            for row in measure(env, patch, spp=spp, passes=passes, conductor=not quick):
+                rows.append({"environment": name, "face": face, **row})
+            progress.advance(task)
+    ms = shade_ms(face, 3 if quick else 10)
+    seconds = time.perf_counter() - start
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    fields = list(rows[0])
+    with open(args.out / "gloss_vs_mitsuba.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    _chart(rows, args.out / "gloss_vs_mitsuba.png")
+
+    table = Table(title=f"gloss vs Mitsuba 3 (gold, {face}² cubes, {spp * passes} samples)")
+    for col in ("environment", "r", "view", "noise", "ref/mi", "default/mi", "ΔE00 default"):
+        table.add_column(col)
+    for row in rows:
+        table.add_row(row["environment"], f"{row['roughness']:.2f}", f"{row['view_deg']:.0f}°", f"{row['noise']:.3f}",
+                      f"{row['ratio_reference']:.3f}", f"{row['ratio_default']:.3f}", f"{row['de00_default']:.2f}")
+    Console().print(table)
+
+    ref_err = np.array([abs(r["ratio_reference"] - 1) for r in rows])
+    low = [r for r in rows if r["roughness"] <= 0.5]
+    ratio_low = np.array([r["ratio_default"] for r in low])
+    de = np.array([r["de00_default"] for r in rows])
+    summary = {
+        "benchmark": "gloss_vs_mitsuba", "quick": quick, "face": face, "samples": spp * passes,
+        "environments": list(names), "cells": len(rows),
+        "reference_max_abs_rel_error": round(float(ref_err.max()), 4),
+        "reference_within_2pct_share": round(float((ref_err <= 0.02).mean()), 3),
+        "default_ratio_r_le_0.5_min": round(float(ratio_low.min()), 3),
+        "default_ratio_r_le_0.5_max": round(float(ratio_low.max()), 3),
+        "default_ratio_r_le_0.5_within_0.9_1.1_share": round(float(((ratio_low >= 0.9) & (ratio_low <= 1.1)).mean()), 3),
+        "default_de00_mean": round(float(de.mean()), 3),
+        "default_de00_p95": round(float(np.percentile(de, 95)), 3),
+        "default_de00_r_le_0.5_mean": round(float(np.mean([r["de00_default"] for r in low])), 3),
+        "default_de00_r_le_0.5_p95": round(float(np.percentile([r["de00_default"] for r in low], 95)), 3),
+        "mitsuba_noise_max": round(float(max(r["noise"] for r in rows)), 4),
+        "shade_ms_512x384": round(ms, 3),
+        "seconds": round(seconds, 1),
+    }
+    if not quick:
+        sc = np.array([r["de00_schlick_vs_conductor"] for r in rows])
+        summary["schlick_vs_conductor_de00_mean"] = round(float(sc.mean()), 3)
+        summary["schlick_vs_conductor_de00_p95"] = round(float(np.percentile(sc, 95)), 3)
+        summary["schlick_vs_conductor_ratio_min"] = round(float(min(r["ratio_schlick_vs_conductor"] for r in rows)), 3)
+        summary["schlick_vs_conductor_ratio_max"] = round(float(max(r["ratio_schlick_vs_conductor"] for r in rows)), 3)
+    print(json.dumps(summary))
+    return 0
+
+
+def _chart(rows, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = sorted({r["environment"] for r in rows})
+    fig, axes = plt.subplots(1, len(VIEWS_DEG), figsize=(4 * len(VIEWS_DEG), 3.6), sharey=True)
+    for ax, theta in zip(axes, VIEWS_DEG):
+        for name in names:
+            cell = [r for r in rows if r["environment"] == name and r["view_deg"] == theta]
+            x = [r["roughness"] for r in cell]
+            ax.plot(x, [r["ratio_default"] for r in cell], "o-", label=f"{name} split sum")
+            ax.plot(x, [r["ratio_reference"] for r in cell], "x:", color=ax.lines[-1].get_color())
+        ax.axhspan(0.9, 1.1, color="0.9", zorder=0)
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_title(f"view {theta:.0f}°")
+        ax.set_xlabel("roughness r")
+    axes[0].set_ylabel("luminance / Mitsuba (o split sum, x reference)")
+    axes[-1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

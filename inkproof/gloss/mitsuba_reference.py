@@ -1,0 +1,231 @@
+"""An independent truth for the gloss layer: Mitsuba 3 (Jakob et al., mitsuba-renderer.org; PyPI
+``mitsuba``, the CPU ``scalar_rgb`` variant) rendering one flat patch of metal in the same
+environment, seen along one view direction.
+
+The scene, in the screen frame (x right, y up, +z towards the viewer):
+
+* emitter: ``envmap`` from an equirectangular bitmap made from the environment's level-0 cube by
+  nearest-texel lookup (piecewise constant per texel, as :mod:`inkproof.gloss.reference` takes it)
+  at ``EQUIRECT_WIDTH`` × width/2. Mitsuba's envmap reads direction d at u = atan2(d_x, −d_z)/2π,
+  v = acos(d_y)/π — u = 1/2 is +z, u = 1/4 is +x, the top row +y, the orientation inkproof gives its
+  panoramas (profiles/environments/README.md), so ``to_world`` is the identity and scale 1;
+* the surface: a ``rectangle`` at z = 0, normal +z, with a BSDF below;
+* the sensor: a ``radiancemeter`` at v (unit, n·v > 0) looking at the origin — the radiance
+  reflected towards the eye by the patch, integrated by the ``path`` integrator (max_depth 2:
+  the flat patch sees only the environment) with multiple importance sampling of the BSDF's
+  visible normals and of the envmap's luminance.
+
+BSDFs (``bsdf=``):
+
+``"schlick"``     a Python BSDF with this package's own terms: D_GGX, height-correlated Smith G₂
+                  (Heitz 2014, eq. 99, = V · 4 NoV NoL), Schlick's F on f0, and (by default) the
+                  multiple-scattering factor ``shading.energy_compensation`` at NoV — "Mitsuba
+                  run with the same terms": it checks the integral, not the model;
+``"conductor"``   the same with the exact conductor Fresnel of the complex index n + ik per
+                  channel (``shading.F_Conductor``);
+``"roughconductor"``  Mitsuba's own plugin (GGX, eta/k per channel, ``sample_visible``); its
+                  masking is the separable Smith G₁ · G₁, not the height-correlated one.
+
+Sampling visible normals: Mitsuba's ``MicrofacetDistribution(GGX, α, sample_visible=True)``
+(Heitz & d'Eon 2014). Noise: ``radiance`` returns the mean of ``passes`` independent passes and
+their standard error.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import threading
+
+import numpy as np
+
+#: Width of the equirectangular bitmap handed to Mitsuba (height = width / 2): at a 64² cube a
+#: cube texel (1.4°) spans ≥ 8 bitmap pixels, so the nearest-texel resampling keeps its edges.
+EQUIRECT_WIDTH = 2048
+
+_LOCK = threading.Lock()
+
+
+def available() -> bool:
+    """True if ``mitsuba`` (the test/bench extra) is importable."""
+    import importlib.util
+
+    return importlib.util.find_spec("mitsuba") is not None
+
+
+@functools.lru_cache(maxsize=1)
+def _mi():
+    import mitsuba as mi
+
+    mi.set_variant("scalar_rgb")
+    _register(mi)
+    return mi
+
+
+def _register(mi) -> None:
+    import drjit as dr
+
+    class InkproofGGX(mi.BSDF):
+        """D_GGX · G₂(height-correlated) · F / (4 NoV NoL); F Schlick on f0 or conductor n + ik."""
+
+        def __init__(self, props):
+            mi.BSDF.__init__(self, props)
+            self.alpha = float(props["alpha"])
+            self.f0 = [float(props["f0_r"]), float(props["f0_g"]), float(props["f0_b"])]
+            self.fresnel = str(props["fresnel"]) if props.has_property("fresnel") else "schlick"
+            self.eta = [float(props[f"eta_{c}"]) if props.has_property(f"eta_{c}") else 1.0 for c in "rgb"]
+            self.k = [float(props[f"k_{c}"]) if props.has_property(f"k_{c}") else 0.0 for c in "rgb"]
+            self.ms = bool(props["ms"]) if props.has_property("ms") else False
+            self.roughness = math.sqrt(self.alpha)
+            self.distr = mi.MicrofacetDistribution(mi.MicrofacetType.GGX, self.alpha, True)
+            self.m_flags = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
+            self.m_components = [self.m_flags]
+
+        def _lambda(self, cos):
+            cos2 = max(cos * cos, 1e-12)
+            tan2 = max(0.0, (1.0 - cos2) / cos2)
+            return 0.5 * (-1.0 + math.sqrt(1.0 + self.alpha * self.alpha * tan2))
+
+        def _fresnel(self, cos):
+            if self.fresnel == "conductor":
+                from inkproof.gloss.shading import F_Conductor
+
+                F = F_Conductor(np.array(self.eta), np.array(self.k), cos)
+                return mi.Color3f(float(F[0]), float(F[1]), float(F[2]))
+            c = (1.0 - min(max(cos, 0.0), 1.0)) ** 5
+            return mi.Color3f(*[f + (1.0 - f) * c for f in self.f0])
+
+        def _f_cos(self, wi, wo):
+            if wi.z <= 0 or wo.z <= 0:
+                return None
+            h = dr.normalize(wi + wo)
+            D = float(self.distr.eval(h))
+            G2 = 1.0 / (1.0 + self._lambda(wi.z) + self._lambda(wo.z))
+            value = self._fresnel(float(dr.dot(wi, h))) * (D * G2 / (4.0 * wi.z))
+            if self.ms:  # shading.energy_compensation at NoV = wi.z (wi: towards the sensor)
+                value = value * self._compensation(float(wi.z))
+            return value
+
+        @functools.lru_cache(maxsize=64)
+        def _compensation(self, nov):
+            from inkproof.gloss.shading import energy_compensation
+
+            c = energy_compensation(np.array(self.f0), nov, self.roughness)
+            return mi.Color3f(float(c[0]), float(c[1]), float(c[2]))
+
+        def sample(self, ctx, si, sample1, sample2, active=True):
+            bs = mi.BSDFSample3f()
+            wi = si.wi
+            if wi.z <= 0:
+                return bs, mi.Color3f(0.0)
+            m, pdf_m = self.distr.sample(wi, sample2)
+            wo = mi.reflect(wi, m)
+            if wo.z <= 0 or pdf_m <= 0:
+                return bs, mi.Color3f(0.0)
+            bs.wo = wo
+            bs.pdf = pdf_m / (4.0 * float(dr.dot(wo, m)))
+            bs.eta = 1.0
+            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.GlossyReflection)
+            bs.sampled_component = 0
+            value = self._f_cos(wi, wo)
+            return bs, (value / bs.pdf if value is not None and bs.pdf > 0 else mi.Color3f(0.0))
+
+        def eval(self, ctx, si, wo, active=True):
+            value = self._f_cos(si.wi, wo)
+            return mi.Color3f(0.0) if value is None else value
+
+        def pdf(self, ctx, si, wo, active=True):
+            wi = si.wi
+            if wi.z <= 0 or wo.z <= 0:
+                return 0.0
+            h = dr.normalize(wi + wo)
+            return float(self.distr.pdf(wi, h)) / (4.0 * float(dr.dot(wo, h)))
+
+        def eval_pdf(self, ctx, si, wo, active=True):
+            return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+
+        def traverse(self, callback):
+            pass
+
+        def to_string(self):
+            return f"InkproofGGX[alpha={self.alpha}, fresnel={self.fresnel}]"
+
+    mi.register_bsdf("inkproof_ggx", lambda props: InkproofGGX(props))
+
+
+def equirect_from_cube(faces: np.ndarray, width: int = EQUIRECT_WIDTH) -> np.ndarray:
+    """(width/2, width, 3) float32 radiance: the cube (6, n, n, 3) looked up at the texel containing
+    each pixel centre's direction, in Mitsuba's envmap parametrisation (module docstring)."""
+    from inkproof.gloss.dfg import cube_face_st
+
+    faces = np.asarray(faces, np.float32)
+    n = faces.shape[1]
+    height = width // 2
+    u = (np.arange(width) + 0.5) / width
+    v = (np.arange(height) + 0.5) / height
+    theta = v[:, None] * np.pi
+    phi = u[None, :] * 2 * np.pi
+    d = np.stack([np.sin(theta) * np.sin(phi), np.broadcast_to(np.cos(theta), (height, width)),
+                  -np.sin(theta) * np.cos(phi)], -1).reshape(-1, 3).astype(np.float32)
+    face, s, t = cube_face_st(d)
+    col = np.minimum((s * n).astype(np.intp), n - 1)
+    row = np.minimum((t * n).astype(np.intp), n - 1)
+    return faces[face, row, col].reshape(height, width, 3)
+
+
+class MitsubaPatch:
+    """One environment loaded into Mitsuba once; :meth:`radiance` renders the patch for one BSDF
+    and view. ``faces``: (6, n, n, 3) linear RGB radiance (an ``Environment``'s level 0)."""
+
+    def __init__(self, faces: np.ndarray, *, width: int = EQUIRECT_WIDTH):
+        self.mi = _mi()
+        self.bitmap = self.mi.Bitmap(np.ascontiguousarray(equirect_from_cube(faces, width)))
+
+    def _bsdf(self, kind: str, alpha: float, f0, eta, k) -> dict:
+        if kind == "roughconductor":
+            return {"type": "roughconductor", "distribution": "ggx", "alpha": float(alpha),
+                    "sample_visible": True,
+                    "eta": {"type": "rgb", "value": [float(x) for x in eta]},
+                    "k": {"type": "rgb", "value": [float(x) for x in k]}}
+        props = {"type": "inkproof_ggx", "alpha": float(alpha), "fresnel": kind if kind == "conductor" else "schlick",
+                 "ms": bool(self._ms)}
+        for c, value in zip("rgb", np.broadcast_to(np.asarray(f0, float), 3)):
+            props[f"f0_{c}"] = float(value)
+        if kind == "conductor":
+            for c, e, kk in zip("rgb", eta, k):
+                props[f"eta_{c}"] = float(e)
+                props[f"k_{c}"] = float(kk)
+        return props
+
+    def radiance(self, *, view, roughness: float, f0=(1.0, 1.0, 1.0), bsdf: str = "schlick",
+                 eta=(1.0, 1.0, 1.0), k=(0.0, 0.0, 0.0), spp: int = 1024, passes: int = 4,
+                 seed: int = 0, multiple_scattering: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Reflected radiance (3,) linear RGB towards ``view`` from the patch of perceptual
+        ``roughness`` (α = r², floored as ``shading`` floors r), and its standard error (3,).
+        ``multiple_scattering``: the Python BSDFs times ``shading.energy_compensation`` (f0 = the
+        Schlick f0) at NoV, as the DFG methods shade; Mitsuba's own plugin is single-scatter."""
+        from inkproof.gloss.shading import MIN_ROUGHNESS
+
+        mi = self.mi
+        self._ms = multiple_scattering
+        v = np.asarray(view, np.float64)
+        v = v / np.linalg.norm(v)
+        alpha = max(float(roughness), float(MIN_ROUGHNESS)) ** 2
+        origin = (v * 1.0).tolist()
+        scene = mi.load_dict({
+            "type": "scene",
+            "integrator": {"type": "path", "max_depth": 2},
+            "emitter": {"type": "envmap", "bitmap": self.bitmap},
+            "patch": {"type": "rectangle", "bsdf": self._bsdf(bsdf, alpha, f0, eta, k)},
+            "sensor": {"type": "radiancemeter", "origin": origin, "direction": (-v).tolist(),
+                       "film": {"type": "hdrfilm", "width": 1, "height": 1, "rfilter": {"type": "box"},
+                                "pixel_format": "rgb"},
+                       "sampler": {"type": "independent", "sample_count": int(spp)}},
+        })
+        values = []
+        with _LOCK:
+            for p in range(passes):
+                img = mi.render(scene, spp=int(spp), seed=int(seed) * 1000 + p)
+                values.append(np.asarray(img, np.float64).reshape(-1)[:3])
+        values = np.array(values)
+        return values.mean(0), values.std(0, ddof=1) / math.sqrt(passes) if passes > 1 else np.zeros(3)
