@@ -83,16 +83,19 @@ int cubeFaceST(vec3 u, out vec2 st) {
 // strip starts at atlas row y0 occupies rows y0 + f·(n + 2) … y0 + f·(n + 2) + n + 1. Four
 // texelFetch and the lerps, not one hardware-filtered tap: on a CPU rasteriser (SwiftShader) a
 // filtered tap costs ~8 fetches, and the arithmetic is then exactly the numpy's.
-vec3 cubeBilinearPadded(sampler2D atlas, int face, vec2 st, int n, int y0) {
+vec4 cubeBilinearPadded4(sampler2D atlas, int face, vec2 st, int n, int y0) {
     vec2 p = st * float(n) - 0.5;
     vec2 p0 = floor(p);
     vec2 f = p - p0;
     ivec2 a = ivec2(p0) + ivec2(1, 1 + y0 + face * (n + 2));  // padded texel of (x0, y0)
-    vec3 t00 = texelFetch(atlas, a, 0).rgb;
-    vec3 t10 = texelFetch(atlas, a + ivec2(1, 0), 0).rgb;
-    vec3 t01 = texelFetch(atlas, a + ivec2(0, 1), 0).rgb;
-    vec3 t11 = texelFetch(atlas, a + ivec2(1, 1), 0).rgb;
-    vec3 top = t00 + (t10 - t00) * f.x;
-    vec3 bot = t01 + (t11 - t01) * f.x;
+    vec4 t00 = texelFetch(atlas, a, 0);
+    vec4 t10 = texelFetch(atlas, a + ivec2(1, 0), 0);
+    vec4 t01 = texelFetch(atlas, a + ivec2(0, 1), 0);
+    vec4 t11 = texelFetch(atlas, a + ivec2(1, 1), 0);
+    vec4 top = t00 + (t10 - t00) * f.x;
+    vec4 bot = t01 + (t11 - t01) * f.x;
     return top + (bot - top) * f.y;
+}
+vec3 cubeBilinearPadded(sampler2D atlas, int face, vec2 st, int n, int y0) {
+    return cubeBilinearPadded4(atlas, face, st, n, y0).rgb;
 }

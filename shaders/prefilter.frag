@@ -1,11 +1,14 @@
 // prefilter.frag — one GGX-prefiltered level of the split sum (Karis 2013), docs/model.md §8
 // "Prefiltered environment":
 //
-//   LD(R) = Σ_l L_l · w_l / Σ_l w_l,   c = R·l,
-//           x = (1 + c)/2 · (α² − 1) + 1   (= NoH²(α² − 1) + 1 with n = v = R, NoH² = (1 + c)/2),
-//   the GGX weight c · Ω_l / x² split exactly into a core c · Ω_l · max(1/x² − 1/x_e², 0) over the
-//   source texels l with c > cos_support (x < x_e, D ≥ ε·D_peak) and a tail
-//   c · Ω_l · min(1/x², 1/x_e²) over every texel of a coarse level (16² faces) with c > 0.
+//   LD(R) = Σ_l L_l · w_l / Σ_l w_l,   the page's own lobe for the view v that mirrors into R:
+//           n = dfg.plane_normal(R) (+z for every direction a flat page reflects), v = 2 (n·R) n − R,
+//           w_l = Ω_l · NoL · V(NoV, NoL) / x²,   x = NoH² (α² − 1) + 1,   h ∝ v + l   (D·V·NoL, D ∝ 1/x²),
+//   split exactly into a core Ω NoL V · max(1/x² − 1/x_e², 0) over the source texels with
+//   R·l > cos_support (the cone 2θe around R holds the support D ≥ ε·D_peak) and a tail
+//   Ω NoL V · min(1/x², 1/x_e²) over every texel of a coarse level (16² faces); NoL > 0. The
+//   tail is summed first (uMode 1, into a padded strip of dfg.PREFILTER_TAIL_OUT² faces: Σ w L, Σ w)
+//   and added to the core's sums bilinearly at R (dfg.tail_at).
 //
 // Mirrors inkproof/gloss/dfg.py prefilter_level_numpy (the dense reference: same weights, same
 // mask, normalised) evaluated only over the window of each source face the support cone can
@@ -31,9 +34,9 @@ uniform float uCosS;          // PrefilterLevel.cos_support
 uniform float uSinS;          // √(1 − cos_support²)
 uniform float uCosSkip;       // cos(acos(cos_support) + acos(1/√3)), or −2 when every face is reached
 uniform float uTailW;         // PrefilterLevel.tail_weight = 1/x_e² (0: no tail)
-uniform sampler2D uTail;      // box-mip level PrefilterLevel.tail_level, q × 6q (only read when uTailW > 0)
-uniform sampler2D uTailGeometry;  // its q × 6q directions and solid angles
-uniform int uTailSize;        // q
+uniform int uMode;            // 0: the level (core + the tail's sums), 1: the tail's sums (Σ w L, Σ w)
+uniform sampler2D uTailSums;  // mode 0, uTailW > 0: the tail's sums, padded strip of dfg.PREFILTER_TAIL_OUT faces
+uniform int uTailOut;         // dfg.PREFILTER_TAIL_OUT
 
 out vec4 fragColor;
 
@@ -42,12 +45,41 @@ out vec4 fragColor;
 // mistake would change the sum.
 const float WINDOW_SLACK = 1e-4;
 
+// dfg.PLANE_MIN_COS: below it the plane normal leans from +z towards R (dfg.plane_normal).
+const float PLANE_MIN_COS = 0.05;
+
+// The weight of a source direction l (kernel._prefilter_kernel): Ω NoL V(NoV, NoL) · shape / k with
+// 1/x² = P²/Q², h = v + l, P = |h|², Q = |n × h|² + α² (n·h)², shape max(1/x² − 1/x_e², 0) (core) or
+// min(1/x², 1/x_e²) (tail), k = 1/x_e² (1 without a tail: keeps the sums in float16 range).
+float weight(vec3 n, vec3 v, float NoV, float kv, vec3 l, float omega, bool tail, out float NoL) {
+    NoL = dot(n, l);
+    vec3 h = v + l;
+    float S = dot(n, h);
+    vec3 c = cross(n, h);
+    float P = dot(h, h);
+    float a2 = uA2m1 + 1.0;
+    float Q = dot(c, c) + a2 * S * S;
+    float shape = tail ? min(P * P, uTailW * Q * Q) : max(P * P - uTailW * Q * Q, 0.0);
+    float nolc = max(NoL, 1e-4);
+    float den = Q * Q * (nolc * kv + NoV * sqrt(nolc * nolc * (1.0 - a2) + a2));
+    float scale = uTailW > 0.0 ? 1.0 / uTailW : 1.0;
+    return omega * nolc * 0.5 * shape * scale / den;
+}
+
 void main() {
     int y = int(gl_FragCoord.y) - uOutY;
     int f = y / (uOutSize + 2);
     int row = clamp(y - f * (uOutSize + 2) - 1, 0, uOutSize - 1);
     int col = clamp(int(gl_FragCoord.x) - 1, 0, uOutSize - 1);
     vec3 R = cubeTexelDirection(f, row, col, uOutSize);
+    // plane normal (dfg.plane_normal) and the view that mirrors into R
+    float sl = clamp((PLANE_MIN_COS - R.z) / (PLANE_MIN_COS + 1.0), 0.0, 1.0);
+    vec3 n = normalize(sl * R + vec3(0.0, 0.0, 1.0 - sl));
+    float NoV = dot(n, R);
+    vec3 v = 2.0 * NoV * n - R;
+    float a2 = uA2m1 + 1.0;
+    float kv = sqrt(NoV * NoV * (1.0 - a2) + a2);
+    bool tail = uMode == 1;
     int m = uSourceSize;
     float fm = float(m);
     float s2 = uSinS * uSinS;
@@ -81,31 +113,25 @@ void main() {
             for (int cc = c0; cc <= c1; ++cc) {
                 ivec2 p = ivec2(cc, base + rr);
                 vec4 geo = texelFetch(uGeometry, p, 0);
-                float c = dot(R, geo.xyz);
-                if (c > uCosS && c > 0.0) {
-                    float x = (1.0 + c) * 0.5 * uA2m1 + 1.0;
-                    float w = c * geo.w * max(1.0 / (x * x) - uTailW, 0.0);
+                float NoL;
+                float w = weight(n, v, NoV, kv, geo.xyz, geo.w, tail, NoL);
+                if (dot(R, geo.xyz) > uCosS && NoL > 0.0) {
                     acc += w * texelFetch(uSource, p, 0).rgb;
                     wsum += w;
                 }
             }
         }
     }
-    if (uTailW > 0.0) {
-        // the tail min(1/x², 1/x_e²) over every texel of the coarse level facing R (c > 0)
-        for (int rr = 0; rr < 6 * uTailSize; ++rr) {
-            for (int cc = 0; cc < uTailSize; ++cc) {
-                ivec2 p = ivec2(cc, rr);
-                vec4 geo = texelFetch(uTailGeometry, p, 0);
-                float c = dot(R, geo.xyz);
-                if (c > 0.0) {
-                    float x = (1.0 + c) * 0.5 * uA2m1 + 1.0;
-                    float w = c * geo.w * min(1.0 / (x * x), uTailW);
-                    acc += w * texelFetch(uTail, p, 0).rgb;
-                    wsum += w;
-                }
-            }
-        }
+    if (tail) {
+        fragColor = vec4(acc, wsum);
+        return;
+    }
+    if (uTailW > 0.0) {  // dfg.tail_at: the tail's sums, bilinear at R
+        vec2 st;
+        int face = cubeFaceST(R, st);
+        vec4 t = cubeBilinearPadded4(uTailSums, face, st, uTailOut, 0);
+        acc += t.rgb;
+        wsum += t.a;
     }
     fragColor = vec4(acc / wsum, 1.0);
 }

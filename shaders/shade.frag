@@ -3,12 +3,12 @@
 // §8–9, the equations at its top:
 //
 //   rgb_linear(p) = rgb_diffuse(p) · relief(p) + metallic(p) · specular(p; eye, environment)
-//   specular      = LD(mix(R, n, α²), r) · max(f0 · A(NoV, r) + B(NoV, r), 0)      (split sum)
+//   specular      = LD(R, r) · max(f0 · A(NoV, r) + B(NoV, r), 0)      (split sum)
 //                   · (1 + f0 · (1 / (A + B) − 1))       (multiple-scattering compensation)
 //   proof(p)      = encode(clamp(rgb_linear(p)))
 //
 // Mirrors, variable for variable:
-//   inkproof/gloss/kernel.py _shade_kernel, method "split-sum" (prefiltered, dominant direction,
+//   inkproof/gloss/kernel.py _shade_kernel, method "split-sum" (prefiltered,
 //     DFG albedo, no light term, trilinear levels) = shading.specular(method="split-sum") fused;
 //   render.render_view (relief, the add) and render.pixel_positions_mm (p);
 //   dfg.PrefilteredEnvironment.level_for_roughness (per texel, evaluated exactly once when the
@@ -219,10 +219,8 @@ vec3 shade(ivec2 texel) {
     if (!(NoV_signed > 0.0)) return diffuse;  // the metal faces away from the eye: no gloss
     float NoV = clamp(NoV_signed, MIN_N_DOT_V, 1.0);
     float r = clamp(b_rough.y, MIN_ROUGHNESS, 1.0);
-    // --- mirror direction, leaning to n (Lagarde & de Rousiers 2014 §4.9.3) ------------------
+    // --- mirror direction (the prefilter weighted by the page's own lobe: no lean) -----------
     vec3 R = 2.0 * NoV_signed * n - v;
-    float lean = (r * r) * (r * r);
-    R = R * (1.0 - lean) + n * lean;
     vec2 st;
     int face = cubeFaceST(R, st);
     // --- trilinear lookup in the prefiltered chain --------------------------------------------

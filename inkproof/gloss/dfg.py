@@ -183,15 +183,19 @@ PREFILTER_EPSILON = 1e-3
 
 
 #: Face of the box-mip level the tail of the GGX weight is summed from (``PrefilterLevel``): 16²
-#: texels (5.6°) over the whole hemisphere, 1536 texels per output texel.
+#: texels (5.6°) over the whole hemisphere.
 PREFILTER_TAIL_FACE = 16
+#: Face of the tail's sums, looked up bilinearly at each output texel (``tail_at``): the tail is
+#: smooth in R (its plateau is the core's whole cone, ≥ 2θe wide), so 16² faces carry it; summed
+#: per output texel it cost 6 × 16² source texels for each of up to 6 × 128² outputs (2 s a level).
+PREFILTER_TAIL_OUT = 16
 
 
 @dataclass(frozen=True)
 class PrefilterLevel:
     """Geometry of one filtered level: α, output face size, source mip level, support cosine, and
-    the tail: its weight cap ``tail_weight`` = 1/x_e² (0: no tail, the core reaches the horizon)
-    and its box-mip level ``tail_level``."""
+    the tail: its weight cap ``tail_weight`` = 1/x_e² (0: no tail, the core reaches the horizon),
+    its box-mip level ``tail_level`` and the face of its sums ``tail_face``."""
 
     alpha: float
     face_size: int
@@ -199,6 +203,7 @@ class PrefilterLevel:
     cos_support: float
     tail_weight: float = 0.0
     tail_level: int = 0
+    tail_face: int = PREFILTER_TAIL_OUT
 
 
 @dataclass(frozen=True)
@@ -221,19 +226,20 @@ class PrefilteredEnvironment:
         return tuple(level.shape[1] for level in self.levels)
 
     def level_for_roughness(self, roughness) -> np.ndarray:
-        """Fractional level index for perceptual ``roughness`` (α = r²): linear in α between
-        level 0 (α = 0) and level 1, linear in log2 α between the filtered levels (they are
-        geometric in α, the last one α = 1).
+        """Fractional level index for perceptual ``roughness`` (α = r²): linear in α² between
+        the levels (level 0 is α = 0, the filtered ones are geometric in α, the last α = 1).
+
+        Linear in α², not in log α: a blur's spread (the lobe's second moment) grows as α², and
+        so does the share of a bright light off the mirror direction that a lobe's tail picks up
+        (GGX's tail mass beyond θ ≈ α² / tan² θ), so a level halfway in α² is the blur halfway
+        between the two; halfway in log α overshot that by up to 25 % (measured against Mitsuba,
+        studio, r = 0.35, normal view: benchmarks/gloss_vs_mitsuba.py).
 
         Domain: r, scalar or array, clamped to [0, 1]. Range: float32 in [0, J − 1].
         """
-        alpha = np.clip(np.asarray(roughness, np.float64), 0, 1) ** 2
-        a1 = float(self.alphas[1])
-        log_alphas = np.log2(self.alphas[1:].astype(np.float64))
-        with np.errstate(divide="ignore"):
-            above = np.interp(np.log2(np.maximum(alpha, a1)), log_alphas,
-                              np.arange(1, len(self.alphas), dtype=np.float64))
-        return np.where(alpha < a1, alpha / a1, above).astype(np.float32)
+        alpha2 = np.clip(np.asarray(roughness, np.float64), 0, 1) ** 4
+        nodes = self.alphas.astype(np.float64) ** 2
+        return np.interp(alpha2, nodes, np.arange(len(nodes), dtype=np.float64)).astype(np.float32)
 
     @functools.cached_property
     def _table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -313,12 +319,14 @@ def prefilter_plan(face_size: int, steps: int = PREFILTER_STEPS, max_face: int =
         # D / D_peak = α⁴ / x², x = NoH²(α² − 1) + 1  →  NoH² at the edge of the support
         a2 = alpha * alpha
         x_edge = a2 / math.sqrt(epsilon)
+        # The support {D(h) ≥ ε D_peak} = {∠(h, n) ≤ θe} reflects v into the cone ∠(l, R) ≤ 2 θe
+        # (two half-turns about axes θe apart make a rotation by 2 θe): the window is that cone,
+        # cos_support = cos 2θe = 2 NoH_e² − 1; −1 (no window) where it reaches past 90°.
         tail_weight = 0.0
-        if x_edge >= 1.0 or a2 >= 1.0:
-            cos_support = 0.0  # the whole hemisphere around R
-        else:
+        cos_support = -1.0
+        if x_edge < 1.0 and a2 < 1.0:
             noh2 = (1.0 - x_edge) / (1.0 - a2)
-            cos_support = max(0.0, 2.0 * noh2 - 1.0)
+            cos_support = 2.0 * noh2 - 1.0 if 2.0 * noh2 - 1.0 > 0.0 else -1.0
             tail_weight = 1.0 / (x_edge * x_edge)
         tail_level = min(n_levels - 1, max(0, int(round(math.log2(face_size / PREFILTER_TAIL_FACE)))))
         plan.append(PrefilterLevel(alpha, out, source_level, cos_support, tail_weight, tail_level))
@@ -335,45 +343,110 @@ def _geometry(n: int) -> tuple[np.ndarray, np.ndarray]:
     return dirs, omega
 
 
-def prefilter_level_numpy(source: np.ndarray, level: PrefilterLevel, *, chunk: int = 2048,
+#: The prefilter's reflecting plane: the page, normal +z (the screen frame). Its output texel R is
+#: the mirror direction of the view v = 2 (n·R) n − R about n = +z while R·z ≥ ``PLANE_MIN_COS``;
+#: below, n leans from +z towards R (``plane_normal``), continuously, so that n·R > 0 everywhere.
+PLANE_MIN_COS = 0.05
+
+
+def plane_normal(R: np.ndarray) -> np.ndarray:
+    """The normal the prefilter assumes for the output direction R (..., 3) float32:
+    normalize((1 − s) z + s R), s = clip((c − R_z) / (c + 1), 0, 1), c = ``PLANE_MIN_COS`` —
+    +z for every direction a flat page reflects, R itself at R = −z; n·R = (R_z² + c)/(c + 1) /
+    |…| > 0 in between."""
+    R = np.asarray(R, np.float32)
+    c = np.float32(PLANE_MIN_COS)
+    s = np.clip((c - R[..., 2]) / (c + np.float32(1)), 0, 1)[..., None]
+    n = s * R
+    n[..., 2] += np.float32(1) - s[..., 0]
+    return (n / np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]).astype(np.float32)
+
+
+def _prefilter_weights(R, n, nov, l, omega, a2, tail_w, tail: bool) -> np.ndarray:
+    """(k, T) weights of source directions ``l`` (3, T) for output texels R, n (k, 3), NoV (k,):
+    Ω · NoL · V(NoV, NoL) · (max(1/x² − tail_w, 0) for the core, min(1/x², tail_w) for the
+    tail) / k, x = NoH² (α² − 1) + 1, h = normalize(v + l), v = 2 (n·R) n − R, k = tail_w (1 if
+    0); 0 where NoL ≤ 0. The same arithmetic as ``kernel._prefilter_kernel``."""
+    one, zero = np.float32(1), np.float32(0)
+    v = (2 * nov)[:, None] * n - R
+    NoL = n @ l
+    # 1/x² = P² / Q² with h = v + l unnormalised: P = |h|², Q = |n × h|² + α² (n·h)² (x = 1 − NoH²
+    # (1 − α²) without the cancellation of 1 − NoH² near the peak, as shading.D_GGX's Lagrange form)
+    hx, hy, hz = v[:, 0:1] + l[0], v[:, 1:2] + l[1], v[:, 2:3] + l[2]
+    nx, ny, nz = n[:, 0:1], n[:, 1:2], n[:, 2:3]
+    P = hx * hx + hy * hy + hz * hz
+    S = nx * hx + ny * hy + nz * hz
+    cx, cy, cz = ny * hz - nz * hy, nz * hx - nx * hz, nx * hy - ny * hx
+    Q = cx * cx + cy * cy + cz * cz + a2 * S * S
+    shape = np.minimum(P * P, tail_w * Q * Q) if tail else np.maximum(P * P - tail_w * Q * Q, zero)
+    NoLc = np.maximum(NoL, np.float32(1e-4))
+    nv = nov[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = omega * NoLc * np.float32(0.5) * shape / (
+            Q * Q * (NoLc * np.sqrt(nv * nv * (one - a2) + a2) + nv * np.sqrt(NoLc * NoLc * (one - a2) + a2)))
+    scale = one / tail_w if tail_w > 0 else one
+    return np.where(NoL > 0, w * scale, zero).astype(np.float32)
+
+
+def tail_at(sums: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The tail's sums (6, q, q, 4) (Σ w L, Σ w) looked up bilinearly (clamp to edge, within the
+    face, as every cube lookup here) along ``directions`` (3, 6, n, n). Range: (6, n, n, 4)."""
+    from inkproof.gloss.environment import bilinear_texels
+
+    q = sums.shape[1]
+    d = np.moveaxis(np.asarray(directions, np.float32), 0, -1)
+    shape = d.shape[:-1]
+    face, s, t = cube_face_st(d.reshape(-1, 3))
+    flat = np.ascontiguousarray(sums, np.float32).reshape(-1, 4)
+    out = bilinear_texels(flat, np.array([0], np.int64), q, face, s, t, np.zeros_like(face))
+    return out.astype(np.float32).reshape(shape + (4,))
+
+
+def _sums(R, normals, L, omega, radiance, a2, tail_w, *, tail: bool, window: float | None, chunk: int):
+    """(k, 4): Σ w L, Σ w over the source texels for the output directions R (k, 3)."""
+    out = np.empty((R.shape[0], 4), np.float32)
+    for i in range(0, R.shape[0], chunk):
+        r, nrm = R[i:i + chunk], normals[i:i + chunk]
+        nov = np.einsum("ij,ij->i", r, nrm)
+        w = _prefilter_weights(r, nrm, nov, L, omega, a2, tail_w, tail=tail)
+        if window is not None:  # the window (a superset of the core's support)
+            w = np.where(r @ L > np.float32(window), w, np.float32(0))
+        out[i:i + chunk, :3] = w @ radiance
+        out[i:i + chunk, 3] = w.sum(axis=1)
+    return out
+
+
+def _flat_source(cube: np.ndarray):
+    m = cube.shape[1]
+    dirs, omega = _geometry(m)
+    return (dirs.reshape(3, -1), np.broadcast_to(omega, (6, m, m)).reshape(-1).astype(np.float32),
+            np.asarray(cube, np.float32).reshape(-1, 3))
+
+
+def prefilter_level_numpy(source: np.ndarray, level: PrefilterLevel, *, chunk: int = 1024,
                           tail_source: np.ndarray | None = None) -> np.ndarray:
     """One filtered level by dense numpy (every source texel for every output texel, masked to
-    the support; plus the tail from ``tail_source`` when the level has one): the reference the
-    numba kernel is tested against, and the fallback.
+    the support; plus the tail's sums from ``tail_source`` at ``PREFILTER_TAIL_OUT``² texels,
+    looked up by :func:`tail_at`, when the level has one): the reference the numba kernel is
+    tested against, and the fallback.
 
     Domain: ``source`` (6, m, m, 3), ``tail_source`` (6, q, q, 3) float32 radiance (box-mip
     levels ``level.source_level`` and ``level.tail_level``). Range: (6, n, n, 3) float32.
     """
-    m = source.shape[1]
     n = level.face_size
-    src_dirs, src_omega = _geometry(m)
-    L = src_dirs.reshape(3, -1)
-    omega = np.broadcast_to(src_omega, (6, m, m)).reshape(-1).astype(np.float32)
-    radiance = source.reshape(-1, 3).astype(np.float32)
-    out_dirs = _geometry(n)[0].reshape(3, -1).T
+    out_dirs = _geometry(n)[0]
+    R = out_dirs.reshape(3, -1).T
     a2 = np.float32(level.alpha ** 2)
     tail_w = np.float32(level.tail_weight if tail_source is not None else 0.0)
+    window = level.cos_support if level.cos_support > -1.0 else None
+    sums = _sums(R, plane_normal(R), *_flat_source(source), a2, tail_w, tail=False, window=window, chunk=chunk)
     if tail_w > 0:
-        q = tail_source.shape[1]
-        tail_dirs, tail_omega = _geometry(q)
-        tail_L = tail_dirs.reshape(3, -1)
-        tail_omega = np.broadcast_to(tail_omega, (6, q, q)).reshape(-1).astype(np.float32)
-        tail_radiance = tail_source.reshape(-1, 3).astype(np.float32)
-    one, half, zero = np.float32(1), np.float32(0.5), np.float32(0)
-    out = np.empty((out_dirs.shape[0], 3), np.float32)
-    for i in range(0, out_dirs.shape[0], chunk):
-        c = out_dirs[i:i + chunk] @ L  # cos θ between R and l
-        x = (one + c) * half * (a2 - one) + one
-        core = np.maximum(one / (x * x) - tail_w, zero)
-        w = np.where((c > np.float32(level.cos_support)) & (c > 0), c * omega * core, zero)
-        acc, wsum = w @ radiance, w.sum(axis=1, keepdims=True)
-        if tail_w > 0:
-            c = out_dirs[i:i + chunk] @ tail_L
-            x = (one + c) * half * (a2 - one) + one
-            w = np.where(c > 0, c * tail_omega * np.minimum(one / (x * x), tail_w), zero)
-            acc, wsum = acc + w @ tail_radiance, wsum + w.sum(axis=1, keepdims=True)
-        out[i:i + chunk] = acc / wsum
-    return out.reshape(6, n, n, 3)
+        q = level.tail_face
+        Rq = _geometry(q)[0].reshape(3, -1).T
+        tail = _sums(Rq, plane_normal(Rq), *_flat_source(tail_source), a2, tail_w, tail=True, window=None,
+                     chunk=chunk).reshape(6, q, q, 4)
+        sums = sums + tail_at(tail, out_dirs).reshape(-1, 4)
+    return (sums[:, :3] / sums[:, 3:]).reshape(6, n, n, 3).astype(np.float32)
 
 
 _PREFILTER_CACHE: dict[tuple[int, bool], PrefilteredEnvironment] = {}

@@ -8,7 +8,7 @@ loop — square roots are instructions, the level and DFG lookups are tables)::
 
     v      = normalize(eye − p)            (per-pixel)  or one direction (directional)
     NoV    = n · v;  0 if NoV ≤ 0
-    R      = 2 NoV n − v,   split-sum: mix(R, n, α²) (dominant direction)
+    R      = 2 NoV n − v
     rad    = trilinear cube lookup of R at level(r)     face picked with selects (OpenGL 4.6
                                                         table 8.19, as environment.py)
     spec   = rad · (f0 · A + B)                         DFG table, or Karis's fit (paper-mip)
@@ -98,30 +98,37 @@ def pick_engine(engine: str) -> bool:
 
 
 def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_s, cos_skip, major, sc, tc,
-                      tail_w, tail_dirs, tail_rgb, tail_omega):
-    """out (3, 6, n, n); out_dirs (3, 6, n, n); src_dirs, src_rgb (3, 6, m, m); omega (m, m);
-    tail_dirs, tail_rgb (3, 6, q, q), tail_omega (q, q): the coarse source of the tail.
+                      tail_w, mode, extra, plane_c):
+    """out, extra (4, 6, n, n); out_dirs (3, 6, n, n); src_dirs, src_rgb (3, 6, m, m); omega (m, m).
 
-    The GGX weight split into a core with compact support and a broad tail (``dfg`` module
-    docstring), both exact: core c Ω max(1/x² − tail_w, 0) over the window below, tail
-    c Ω min(1/x², tail_w) over every texel of the coarse source with c > 0 (tail_w = 0: no tail,
-    the plain weight c Ω / x² over the window).
+    ``dfg.prefilter_level_numpy``'s sums: for each output texel R its plane normal n
+    (``dfg.plane_normal``, c = ``plane_c``) and view v = 2 (n·R) n − R; weight of a source
+    direction l with NoL > 0: Ω NoL V(NoV, NoL) · shape / k, x = NoH² (α² − 1) + 1, h = v + l
+    (unnormalised), 1/x² = P² / Q² with P = |h|², Q = |n × h|² + α² (n·h)² (no cancellation near
+    the peak; one division for D and V together), k = tail_w (1 if 0: keeps the sums in float16
+    range on the GPU).
 
-    For each output texel R and source face g, the texels whose (s, t) cell can meet the cone
-    θ ≤ θs around R: the face coordinate u = l·SC / l·MA of a direction on the cone's rim
-    satisfies (b² − σ²) u² − 2 a b u + (a² − σ²) = 0 (a = R·SC, b = R·MA, σ = sin θs), so for
-    b > σ the cone covers u in the interval between its roots; otherwise the whole face — unless
-    the cone cannot reach the face at all: every direction on a face is within acos(1/√3) of
-    its axis, so b < cos(θs + acos(1/√3)) (``cos_skip``) skips it. Inside, weight D(h) NoL Ω with D ∝ 1/x², x = NoH²(α² − 1) + 1,
-    NoH² = (1 + cos θ)/2 (n = v = R); the constant α²/π cancels in the normalisation.
+    mode 0 (core): shape max(1/x² − tail_w, 0) over the texels of each face whose (s, t) cell
+    can meet the cone θ ≤ θs around R (the core's support lies inside it): the face coordinate
+    u = l·SC / l·MA of a direction on the cone's rim satisfies (b² − σ²) u² − 2 a b u + (a² − σ²)
+    = 0 (a = R·SC, b = R·MA, σ = sin θs), so for b > σ the cone covers u between the roots;
+    otherwise the whole face — unless the cone cannot reach the face at all: every direction on
+    a face is within acos(1/√3) of its axis, so b < cos(θs + acos(1/√3)) (``cos_skip``) skips it.
+    ``extra`` (the tail's sums at R) is added, out[:3] = Σ w L / Σ w.
+    mode 1 (tail): shape min(1/x², tail_w) over every texel (pass cos_s = cos_skip = −2,
+    sin_s = 1); out[:3] = Σ w L, out[3] = Σ w, unnormalised.
     """
     n = out.shape[2]
     m = src_dirs.shape[2]
-    q = tail_dirs.shape[2]
     fm = np.float64(m)
-    half = np.float32(0.5)
     one = np.float32(1.0)
     zero = np.float32(0.0)
+    half = np.float32(0.5)
+    two = np.float32(2.0)
+    a2 = a2m1 + one
+    one_m_a2 = one - a2
+    tiny = np.float32(1e-4)
+    scale = one / tail_w if tail_w > zero else one
     s2 = sin_s * sin_s
     for item in _prange(6 * n):
         f = item // n
@@ -130,6 +137,23 @@ def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_
             rx = out_dirs[0, f, row, col]
             ry = out_dirs[1, f, row, col]
             rz = out_dirs[2, f, row, col]
+            fx = np.float32(rx)
+            fy = np.float32(ry)
+            fz = np.float32(rz)
+            # plane normal and view (dfg.plane_normal)
+            sl = min(max((plane_c - fz) / (plane_c + one), zero), one)
+            nx = sl * fx
+            ny = sl * fy
+            nz = sl * fz + (one - sl)
+            inv_n = one / np.sqrt(nx * nx + ny * ny + nz * nz)
+            nx *= inv_n
+            ny *= inv_n
+            nz *= inv_n
+            nov = nx * fx + ny * fy + nz * fz
+            vx = two * nov * nx - fx
+            vy = two * nov * ny - fy
+            vz = two * nov * nz - fz
+            kv = np.sqrt(nov * nov * one_m_a2 + a2)
             acc_r = zero
             acc_g = zero
             acc_b = zero
@@ -155,9 +179,6 @@ def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_
                 c1 = min(m - 1, int(np.floor((min(u1, 1.0) + 1.0) * 0.5 * fm)))
                 r0 = max(0, int(np.floor((max(v0, -1.0) + 1.0) * 0.5 * fm)))
                 r1 = min(m - 1, int(np.floor((min(v1, 1.0) + 1.0) * 0.5 * fm)))
-                fx = np.float32(rx)
-                fy = np.float32(ry)
-                fz = np.float32(rz)
                 width = c1 - c0 + 1
                 for rr in range(r0, r1 + 1):
                     # 1-D views indexed from 0: numba can prove the index ≥ 0, drops its
@@ -171,43 +192,58 @@ def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_
                     lb = src_rgb[2, g, rr, c0:c1 + 1]
                     for cc in range(width):
                         c = fx * dx[cc] + fy * dy[cc] + fz * dz[cc]
-                        x = (one + c) * half * a2m1 + one
-                        w = c * om[cc] * max(one / (x * x) - tail_w, zero)
-                        w = w if c > cos_s else zero
+                        nol = nx * dx[cc] + ny * dy[cc] + nz * dz[cc]
+                        hx = vx + dx[cc]
+                        hy = vy + dy[cc]
+                        hz = vz + dz[cc]
+                        s_ = nx * hx + ny * hy + nz * hz
+                        cx = ny * hz - nz * hy
+                        cy = nz * hx - nx * hz
+                        cz = nx * hy - ny * hx
+                        p2 = hx * hx + hy * hy + hz * hz
+                        qq = cx * cx + cy * cy + cz * cz + a2 * s_ * s_
+                        nolc = max(nol, tiny)
+                        den = qq * qq * (nolc * kv + nov * np.sqrt(nolc * nolc * one_m_a2 + a2))
+                        if mode == 0:
+                            shape = max(p2 * p2 - tail_w * qq * qq, zero)
+                        else:
+                            shape = min(p2 * p2, tail_w * qq * qq)
+                        w = om[cc] * nolc * half * shape * scale / den
+                        w = w if (c > cos_s and nol > zero) else zero
                         acc_r += w * lr[cc]
                         acc_g += w * lg[cc]
                         acc_b += w * lb[cc]
                         wsum += w
-            if tail_w > zero:
-                fx = np.float32(rx)
-                fy = np.float32(ry)
-                fz = np.float32(rz)
-                for g in range(6):
-                    for rr in range(q):
-                        dx = tail_dirs[0, g, rr]
-                        dy = tail_dirs[1, g, rr]
-                        dz = tail_dirs[2, g, rr]
-                        om = tail_omega[rr]
-                        lr = tail_rgb[0, g, rr]
-                        lg = tail_rgb[1, g, rr]
-                        lb = tail_rgb[2, g, rr]
-                        for cc in range(q):
-                            c = fx * dx[cc] + fy * dy[cc] + fz * dz[cc]
-                            x = (one + c) * half * a2m1 + one
-                            w = c * om[cc] * min(one / (x * x), tail_w)
-                            w = w if c > zero else zero
-                            acc_r += w * lr[cc]
-                            acc_g += w * lg[cc]
-                            acc_b += w * lb[cc]
-                            wsum += w
-            inv = one / wsum
-            out[0, f, row, col] = acc_r * inv
-            out[1, f, row, col] = acc_g * inv
-            out[2, f, row, col] = acc_b * inv
+            if mode == 0:
+                acc_r += extra[0, f, row, col]
+                acc_g += extra[1, f, row, col]
+                acc_b += extra[2, f, row, col]
+                wsum += extra[3, f, row, col]
+                inv = one / wsum
+                out[0, f, row, col] = acc_r * inv
+                out[1, f, row, col] = acc_g * inv
+                out[2, f, row, col] = acc_b * inv
+                out[3, f, row, col] = wsum
+            else:
+                out[0, f, row, col] = acc_r
+                out[1, f, row, col] = acc_g
+                out[2, f, row, col] = acc_b
+                out[3, f, row, col] = wsum
 
 
 #: Largest angle between a cube face's axis and a direction on that face (its corners): acos(1/√3).
 _FACE_HALF_ANGLE = math.acos(1 / math.sqrt(3))
+
+
+def support_window(cos_support: float) -> tuple[float, float, float]:
+    """(cos θs, σ = sin θs, cos_skip) of a level's window; cos_support ≤ −1 (no window): σ = 1,
+    so that no face is cut (b > σ never holds) and none skipped (cos_skip = −2)."""
+    cos_s = float(cos_support)
+    if cos_s <= -1.0:
+        return -2.0, 1.0, -2.0
+    sin_s = float(np.sqrt(max(0.0, 1.0 - cos_s * cos_s)))
+    reach = math.acos(min(1.0, max(-1.0, cos_s))) + _FACE_HALF_ANGLE
+    return cos_s, sin_s, (math.cos(reach) if reach < math.pi else -2.0)
 
 
 def prefilter_level(source: np.ndarray, level, tail_source: np.ndarray | None = None) -> np.ndarray:
@@ -215,33 +251,36 @@ def prefilter_level(source: np.ndarray, level, tail_source: np.ndarray | None = 
     float32 and, when the level has a tail (``level.tail_weight > 0``), the coarse box-mip level
     ``tail_source`` (6, q, q, 3), by the numba kernel. Range: (6, n, n, 3) float32 (same as
     ``dfg.prefilter_level_numpy`` to float32 rounding)."""
-    from inkproof.gloss.dfg import _geometry
+    from inkproof.gloss.dfg import PLANE_MIN_COS, _geometry, tail_at
 
     kernels = _compile()
     if kernels is None:
         raise InputError("prefilter_level needs numba; use dfg.prefilter_level_numpy")
-    m = source.shape[1]
     n = level.face_size
-    src_dirs, omega = _geometry(m)
     out_dirs = _geometry(n)[0]
-    src_rgb = np.ascontiguousarray(np.moveaxis(np.asarray(source, np.float32), -1, 0))
-    out = np.empty((3, 6, n, n), np.float32)
-    cos_s = float(level.cos_support)
-    sin_s = float(np.sqrt(max(0.0, 1.0 - cos_s * cos_s)))
-    reach = math.acos(min(1.0, max(-1.0, cos_s))) + _FACE_HALF_ANGLE
-    cos_skip = math.cos(reach) if reach < math.pi else -2.0
-    tail_w = float(level.tail_weight) if tail_source is not None else 0.0
+    a2m1 = np.float32(level.alpha ** 2 - 1.0)
+    plane_c = np.float32(PLANE_MIN_COS)
+    tail_w = np.float32(level.tail_weight if tail_source is not None else 0.0)
     if tail_w > 0:
-        q = tail_source.shape[1]
-        tail_dirs, tail_omega = _geometry(q)
-        tail_rgb = np.ascontiguousarray(np.moveaxis(np.asarray(tail_source, np.float32), -1, 0))
+        q = level.tail_face
+        sums = np.empty((4, 6, q, q), np.float32)
+        tail_dirs, tail_omega = _geometry(tail_source.shape[1])
+        kernels["prefilter"](sums, _geometry(q)[0], tail_dirs, _planar_rgb(tail_source), tail_omega, a2m1,
+                             np.float32(-2.0), 1.0, -2.0, _MAJOR, _SC, _TC, tail_w, 1,
+                             np.zeros((4, 1, 1, 1), np.float32), plane_c)
+        extra = np.ascontiguousarray(np.moveaxis(tail_at(np.moveaxis(sums, 0, -1), out_dirs), -1, 0))
     else:
-        tail_dirs, tail_omega = _geometry(1)
-        tail_rgb = np.zeros((3, 6, 1, 1), np.float32)
-    kernels["prefilter"](out, out_dirs, src_dirs, src_rgb, omega, np.float32(level.alpha ** 2 - 1.0),
-                         np.float32(cos_s), sin_s, cos_skip, _MAJOR, _SC, _TC,
-                         np.float32(tail_w), tail_dirs, tail_rgb, tail_omega)
-    return np.ascontiguousarray(np.moveaxis(out, 0, -1))
+        extra = np.zeros((4, 6, n, n), np.float32)
+    src_dirs, omega = _geometry(source.shape[1])
+    cos_s, sin_s, cos_skip = support_window(level.cos_support)
+    out = np.empty((4, 6, n, n), np.float32)
+    kernels["prefilter"](out, out_dirs, src_dirs, _planar_rgb(source), omega, a2m1, np.float32(cos_s), sin_s,
+                         cos_skip, _MAJOR, _SC, _TC, tail_w, 0, extra, plane_c)
+    return np.ascontiguousarray(np.moveaxis(out[:3], 0, -1))
+
+
+def _planar_rgb(cube: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.moveaxis(np.asarray(cube, np.float32), -1, 0))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -254,7 +293,7 @@ _C1 = (1.0, 0.0425, 1.04, -0.04)
 
 
 def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_mode, eye, view_dir,
-                  flat, offsets, sizes, level_table, nearest_level, albedo_mode, dfg, dominant,
+                  flat, offsets, sizes, level_table, nearest_level, albedo_mode, dfg,
                   light_on, light_dir, light_irr, min_rough, min_nov):
     """See the module docstring. out (P, 3) += metallic · spec at rows ``index``.
 
@@ -316,12 +355,6 @@ def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_m
             ux = t2 * nx - vx
             uy = t2 * ny - vy
             uz = t2 * nz - vz
-            if dominant:  # mix(R, n, α²): shading.specular's dominant direction
-                lean = (r * r) * (r * r)
-                keep = one - lean
-                ux = ux * keep + nx * lean
-                uy = uy * keep + ny * lean
-                uz = uz * keep + nz * lean
             ax = abs(ux)
             ay = abs(uy)
             az = abs(uz)
@@ -615,7 +648,7 @@ def add_gloss(rgb_linear: np.ndarray, pixels: GlossPixels, environment, eye_mm, 
         rgb_linear, pixels.index, pixels.positions, normals, pixels.normals is not None,
         pixels.f0, pixels.roughness, pixels.metallic, 0 if view_model == "per-pixel" else 1,
         eye, view_dir, tables.flat, tables.offsets, tables.sizes, tables.level_table,
-        level_selection == "nearest", 1 if spec.dfg else 0, dfg_table(), bool(spec.prefiltered),
+        level_selection == "nearest", 1 if spec.dfg else 0, dfg_table(),
         bool(spec.direct_light), light_dir.astype(np.float32), light_irr.astype(np.float32),
         np.float32(shading.MIN_ROUGHNESS), np.float32(shading.MIN_N_DOT_V))
     return rgb_linear

@@ -422,7 +422,7 @@ def specular(*, normals, views, f0, roughness, environment: Environment,
 
         paper-mip      environment.sample(R, level_for_roughness(r)) · env_brdf_approx(f0, NoV, r)
         paper-mip-dfg  environment.sample(R, level_for_roughness(r)) · env_brdf_lut(f0, NoV, r)
-        split-sum      prefiltered.sample(mix(R, n, α²), r)          · env_brdf_lut(f0, NoV, r)
+        split-sum      prefiltered.sample(R, r) · env_brdf_lut(f0, NoV, r) · energy_compensation(f0, NoV, r)
         light-only     0
 
     with R = reflect(−v, n) = 2 (n·v) n − v. Dominant light (``direct_light_term``), added by
@@ -471,12 +471,9 @@ def specular(*, normals, views, f0, roughness, environment: Environment,
         if spec.prefiltered:
             from inkproof.gloss.dfg import prefilter_environment
 
-            # Dominant direction of the lobe (Filament's getSpecularDominantDirection, after
-            # Lagarde & de Rousiers 2014, §4.9.3): rough lobes lean from R towards n. Halves the
-            # split sum's error against the exact reference (ΔE00 mean 0.72 → 0.32, r ≥ 0.2).
-            lean = (roughness * roughness) ** 2
-            reflected = reflected * (one - lean)[..., None] + n * lean[..., None]
-
+            # Looked up at the mirror direction itself: the prefilter weighted every direction
+            # by the page's own lobe for the view that mirrors into R (dfg module docstring), so
+            # the off-specular shift of rough lobes is in the map (no dominant-direction lean).
             pre = prefiltered if prefiltered is not None else prefilter_environment(environment)
             level = pre.level_for_roughness(roughness)
             if level_selection == "nearest":

@@ -62,9 +62,10 @@ export function cubeGeometry(n) {
   return out;
 }
 
-// kernel.prefilter_level: the support's sine and the face-skip cosine of one PrefilterLevel.
+// kernel.support_window: the support's sine and the face-skip cosine of one PrefilterLevel.
 const FACE_HALF_ANGLE = Math.acos(1 / Math.sqrt(3));
 export function supportWindow(cosSupport) {
+  if (cosSupport <= -1) return { cosS: -2.0, sinS: 1.0, cosSkip: -2.0 };  // no window: every face whole
   const cosS = cosSupport;
   const sinS = Math.sqrt(Math.max(0, 1 - cosS * cosS));
   const reach = Math.acos(Math.min(1, Math.max(-1, cosS))) + FACE_HALF_ANGLE;
@@ -114,23 +115,22 @@ export function columnMajor3(m) {
   return new Float32Array([m[0][0], m[1][0], m[2][0], m[0][1], m[1][1], m[2][1], m[0][2], m[1][2], m[2][2]]);
 }
 
-// dfg.PrefilteredEnvironment.level_for_roughness for one perceptual roughness r (JS, float64).
+// dfg.PrefilteredEnvironment.level_for_roughness for one perceptual roughness r (JS, float64):
+// linear in α² between the levels' α² (level 0: α = 0).
 export function levelForRoughness(r, alphas) {
   if (alphas.length < 2) return 0;
-  const alpha = Math.min(Math.max(r, 0), 1) ** 2;
-  const a1 = alphas[1];
-  if (alpha < a1) return alpha / a1;
-  const la = Math.log2(alpha);
-  for (let j = 1; j < alphas.length - 1; j++) {
-    if (la < Math.log2(alphas[j + 1])) {
-      return j + (la - Math.log2(alphas[j])) / (Math.log2(alphas[j + 1]) - Math.log2(alphas[j]));
-    }
+  const a2 = Math.min(Math.max(r, 0), 1) ** 4;
+  for (let j = 0; j < alphas.length - 1; j++) {
+    const lo = alphas[j] * alphas[j];
+    const hi = alphas[j + 1] * alphas[j + 1];
+    if (a2 < hi) return j + Math.max(0, a2 - lo) / (hi - lo);
   }
   return alphas.length - 1;
 }
 
 // Which cube faces, and which (s, t) boxes on them, the split sum can read for a FLAT page
-// (n = (0, 0, 1)) seen from `eye` (mm, z > 0): shade.frag looks up R' = mix(R, n, α²) with
+// (n = (0, 0, 1)) seen from `eye` (mm, z > 0): shade.frag looks up R (earlier R' = mix(R, n, α²); B below
+// still holds it) with
 // R = 2 NoV n − v. For per-pixel views v ∝ eye − p, so R ∝ (p_x − e_x, p_y − e_y, e_z) = (a, b, 1)·e_z
 // with (a, b) over the rectangle A = [(x0 − e_x)/e_z, (x1 − e_x)/e_z] × [(y0 − e_y)/e_z, (y1 − e_y)/e_z]
 // (the page's extent x0..x1, y0..y1); the directional view is one point of it. The lean towards n

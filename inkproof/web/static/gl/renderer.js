@@ -306,6 +306,9 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
         if (!state.geometry.has(m)) state.geometry.set(m, texture(m, 6 * m, gl.RGBA32F, gl.RGBA, gl.FLOAT, cubeGeometry(m)));
       }
     }
+    // The tail's sums of one level (prefilter.frag uMode 1), reused level after level.
+    const tailFace = plan.reduce((a, l) => Math.max(a, l.tail_face || 1), 1);
+    state.tailSums = floatTexture(cubeFormat, tailFace + 2, 6 * (tailFace + 2));
     state.computed = plan.map(() => [null, null, null, null, null, null]);
     // A new chain: level 0 again from the frame, or the preset cube again if it has this size
     // (a cube of another size must be set anew: setEnvironmentCube; until then it is black).
@@ -524,10 +527,28 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       if (!scissors.length) return;
       const m = state.n0 >> level.source_level;
       const q = state.n0 >> level.tail_level;
+      const t = level.tail_face;
       const win = supportWindow(level.cos_support);
+      if (level.tail_weight > 0) {
+        // the tail's sums over the coarse level, every face whole (kernel.prefilter_level, mode 1)
+        pass('prefilter', state.tailSums, [0, 0, t + 2, 6 * (t + 2)],
+          [['uSource', state.boxLevels[level.tail_level]], ['uGeometry', state.geometry.get(q)],
+            ['uTailSums', state.atlas]], (u) => {
+            gl.uniform1i(u.uSourceSize, q);
+            gl.uniform1i(u.uOutSize, t);
+            gl.uniform1i(u.uOutY, 0);
+            gl.uniform1f(u.uA2m1, level.alpha * level.alpha - 1.0);
+            gl.uniform1f(u.uCosS, -2.0);
+            gl.uniform1f(u.uSinS, 1.0);
+            gl.uniform1f(u.uCosSkip, -2.0);
+            gl.uniform1f(u.uTailW, level.tail_weight);
+            gl.uniform1i(u.uMode, 1);
+            gl.uniform1i(u.uTailOut, t);
+          });
+      }
       pass('prefilter', state.atlas, [0, y, n + 2, 6 * (n + 2)],
         [['uSource', state.boxLevels[level.source_level]], ['uGeometry', state.geometry.get(m)],
-          ['uTail', state.boxLevels[level.tail_level]], ['uTailGeometry', state.geometry.get(q)]], (u) => {
+          ['uTailSums', state.tailSums]], (u) => {
           gl.uniform1i(u.uSourceSize, m);
           gl.uniform1i(u.uOutSize, n);
           gl.uniform1i(u.uOutY, y);
@@ -536,7 +557,8 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
           gl.uniform1f(u.uSinS, win.sinS);
           gl.uniform1f(u.uCosSkip, win.cosSkip);
           gl.uniform1f(u.uTailW, level.tail_weight);
-          gl.uniform1i(u.uTailSize, q);
+          gl.uniform1i(u.uMode, 0);
+          gl.uniform1i(u.uTailOut, t);
         }, scissors);
       drew = true;
     });
