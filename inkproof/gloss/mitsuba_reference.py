@@ -72,10 +72,10 @@ def _register(mi) -> None:
             mi.BSDF.__init__(self, props)
             self.alpha = float(props["alpha"])
             self.f0 = [float(props["f0_r"]), float(props["f0_g"]), float(props["f0_b"])]
-            self.fresnel = str(props["fresnel"]) if props.has_property("fresnel") else "schlick"
-            self.eta = [float(props[f"eta_{c}"]) if props.has_property(f"eta_{c}") else 1.0 for c in "rgb"]
-            self.k = [float(props[f"k_{c}"]) if props.has_property(f"k_{c}") else 0.0 for c in "rgb"]
-            self.ms = bool(props["ms"]) if props.has_property("ms") else False
+            self.fresnel = str(props["fresnel"]) if "fresnel" in props else "schlick"
+            self.eta = [float(props[f"eta_{c}"]) if f"eta_{c}" in props else 1.0 for c in "rgb"]
+            self.k = [float(props[f"k_{c}"]) if f"k_{c}" in props else 0.0 for c in "rgb"]
+            self.ms = bool(props["ms"]) if "ms" in props else False
             self.roughness = math.sqrt(self.alpha)
             self.distr = mi.MicrofacetDistribution(mi.MicrofacetType.GGX, self.alpha, True)
             self.m_flags = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
