@@ -8,6 +8,8 @@ Each TOML table is one ink, keyed by its separation name::
     lab_d50 = [49.9, 1.7, 23.8]  # CIELAB D50/2°, solid on the press's paper, 45/0
     opacity = 0.9                # 0 transparent … 1 hides what lies under it
     metal_f0 = [0.96, 0.79, 0.41]  # metallic only: linear Rec. 709 RGB at normal incidence, 0–1
+    metal_n = [0.16, 0.42, 1.38]   # metallic, optional with metal_k: complex index n + ik (R, G, B)
+    metal_k = [3.60, 2.47, 1.92]   #   whose normal-incidence reflectance must be metal_f0 (± 0.005)
     metal_fraction = 0.55        # metallic only: specular weight, 0–1
     roughness = 0.35             # metallic only: perceptual roughness, 0–1
 
@@ -82,7 +84,8 @@ class Ink:
     """One ink. Colour: ``lab_d50`` (L 0–100) of the solid on the substrate, resolved from the TOML's
     ``lab_d50``, ``reflectance`` or ``cxf`` (``colour_source`` says which); ``reflectance`` keeps the
     spectrum when there was one; ``tints`` the measured tone scale, if any. Gloss (metallic only):
-    ``metal_f0`` linear Rec. 709 RGB in [0, 1], ``metal_fraction`` in [0, 1], ``roughness``
+    ``metal_f0`` linear Rec. 709 RGB in [0, 1], optionally the metal's complex index ``metal_n`` +
+    i ``metal_k`` per channel (R, G, B at 650 / 550 / 450 nm), ``metal_fraction`` in [0, 1], ``roughness``
     (perceptual) in [0, 1]. ``opacity`` in [0, 1] (used where no over-black measurement exists)."""
 
     name: str
@@ -90,6 +93,8 @@ class Ink:
     lab_d50: tuple[float, float, float]
     opacity: float = 0.0
     metal_f0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    metal_n: tuple[float, float, float] | None = None
+    metal_k: tuple[float, float, float] | None = None
     metal_fraction: float = 0.0
     roughness: float = 1.0
     aliases: tuple[str, ...] = ()
@@ -124,6 +129,30 @@ def _triple(table: dict, key: str, default, where: str, lo=None, hi=None) -> tup
     if lo is not None and not all(lo <= v <= hi for v in value):
         raise InkError(f"ink {where}: {key!r} values must lie in [{lo}, {hi}], got {value!r}")
     return tuple(float(v) for v in value)
+
+
+#: Keys that describe the metal together (``_merge``).
+_METAL_KEYS = ("metal_f0", "metal_n", "metal_k")
+#: Largest difference allowed between ``metal_f0`` and the normal-incidence reflectance of
+#: ``metal_n`` + i ``metal_k``: the shipped values are rounded to 3 decimals.
+F0_FROM_NK_TOLERANCE = 0.005
+
+
+def _complex_index(table: dict, metal_f0, where: str):
+    """(metal_n, metal_k) or (None, None); both or neither, n in [0, 10], k in [0, 20], and their
+    normal-incidence reflectance ((n − 1)² + k²) / ((n + 1)² + k²) within F0_FROM_NK_TOLERANCE
+    of ``metal_f0`` (one description of the metal, not two)."""
+    if ("metal_n" in table) != ("metal_k" in table):
+        raise InkError(f"ink {where}: 'metal_n' and 'metal_k' go together")
+    if "metal_n" not in table:
+        return None, None
+    n = _triple(table, "metal_n", None, where, 0.0, 10.0)
+    k = _triple(table, "metal_k", None, where, 0.0, 20.0)
+    f0 = [((a - 1) ** 2 + b * b) / ((a + 1) ** 2 + b * b) for a, b in zip(n, k)]
+    if max(abs(x - y) for x, y in zip(f0, metal_f0)) > F0_FROM_NK_TOLERANCE:
+        raise InkError(f"ink {where}: 'metal_n' + i 'metal_k' reflect {[round(x, 3) for x in f0]} at normal "
+                       f"incidence, not 'metal_f0' {list(metal_f0)}")
+    return n, k
 
 
 def _lab(value, key: str, where: str) -> Lab:
@@ -235,6 +264,8 @@ def _ink_from_table(name: str, table: dict, origin: str) -> Ink:
             raise InkError(f"ink {where}: 'lab_d50_over_black' conflicts with the CxF/X-4 tints of 'cxf'")
         tints = InkTints((1.0,), (lab,), (_lab(table["lab_d50_over_black"], "lab_d50_over_black", where),),
                          None, _lab(table["black_lab_d50"], "black_lab_d50", where))
+    metal_f0 = _triple(table, "metal_f0", None if metallic else (0.0, 0.0, 0.0), where, 0.0, 1.0)
+    metal_n, metal_k = _complex_index(table, metal_f0, where) if metallic else (None, None)
     aliases = table.get("aliases", [])
     if not isinstance(aliases, list) or not all(isinstance(a, str) for a in aliases):
         raise InkError(f"ink {where}: aliases must be a list of strings")
@@ -243,7 +274,9 @@ def _ink_from_table(name: str, table: dict, origin: str) -> Ink:
         kind=kind,
         lab_d50=tuple(float(v) for v in lab),
         opacity=_number(table, "opacity", 0.0, 0.0, 1.0, where),
-        metal_f0=_triple(table, "metal_f0", None if metallic else (0.0, 0.0, 0.0), where, 0.0, 1.0),
+        metal_f0=metal_f0,
+        metal_n=metal_n,
+        metal_k=metal_k,
         metal_fraction=_number(table, "metal_fraction", 0.0, 0.0, 1.0, where) if metallic else 0.0,
         roughness=_number(table, "roughness", 1.0, 0.0, 1.0, where),
         aliases=tuple(aliases),
@@ -276,9 +309,12 @@ def _read_tables(path: Path) -> dict:
 
 def _merge(base: dict, override: dict) -> dict:
     """``override`` over ``base`` key by key; colour keys go together (a new colour source replaces
-    every earlier colour key, so a stale ``lab_d50`` never sits beside a new ``cxf``)."""
+    every earlier colour key, so a stale ``lab_d50`` never sits beside a new ``cxf``), and so do the
+    metal's keys (a new ``metal_f0`` without ``metal_n``/``metal_k`` drops the earlier index)."""
     if any(k in override for k in _COLOUR_SOURCES):
         base = {k: v for k, v in base.items() if k not in _COLOUR_KEYS}
+    if any(k in override for k in _METAL_KEYS):
+        base = {k: v for k, v in base.items() if k not in _METAL_KEYS}
     return {**base, **override}
 
 

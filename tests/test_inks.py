@@ -205,3 +205,34 @@ def test_lab_of_a_spectrum_is_not_the_lab_of_another():
     from inkproof.color.cxf import check_reflectance
     r = check_reflectance(380, 5, a.values * 0.8)
     assert colour.delta_E(reflectance_to_lab_d50(r), _colour_lab(a), method="CIE 2000") > 3
+
+
+def test_shipped_metals_carry_their_complex_index_consistent_with_f0():
+    # Johnson & Christy 1972 (gold), McPeak et al. 2015 (aluminium): F_Conductor at normal incidence
+    # is metal_f0 (how the f0 values were made).
+    from inkproof.gloss.shading import F_Conductor
+
+    lib = InkLibrary.load()
+    for name in ("Gold", "Silver"):
+        ink = lib.find(name)
+        assert ink.metal_n is not None and ink.metal_k is not None
+        np.testing.assert_allclose(F_Conductor(np.array(ink.metal_n), np.array(ink.metal_k), 1.0), ink.metal_f0,
+                                   atol=0.005)
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("metal_n = [0.2, 0.4, 1.4]\n", "'metal_n' and 'metal_k' go together"),
+    ("metal_n = [1.5, 1.5, 1.5]\nmetal_k = [0, 0, 0]\n", "reflect"),
+])
+def test_inconsistent_complex_index_is_a_one_line_error(tmp_path, extra, message):
+    f = tmp_path / "inks.toml"
+    f.write_text("[X]\nkind = 'metallic'\nlab_d50 = [50, 0, 0]\nmetal_f0 = [0.9, 0.8, 0.4]\nmetal_fraction = 0.5\n" + extra)
+    with pytest.raises(InkError, match=message):
+        read_ink_file(f)
+
+
+def test_overriding_f0_alone_drops_the_shipped_index(tmp_path):
+    f = tmp_path / "inks.toml"
+    f.write_text("[Gold]\nmetal_f0 = [0.9, 0.7, 0.3]\n")
+    gold = InkLibrary.load([f]).find("Gold")
+    assert gold.metal_f0 == (0.9, 0.7, 0.3) and gold.metal_n is None and gold.metal_k is None
