@@ -78,6 +78,15 @@ class TestWhiteFurnace:
 
 
 class TestProperties:
+    def test_splitting_only_the_texels_near_the_lobe_changes_the_sum_by_under_half_a_percent(self, rng, monkeypatch):
+        faces = rng.uniform(0, 2, (6, 16, 16, 3)).astype(np.float32)
+        views = unit([[0.966, 0, 0.259], [0.5, 0.5, 0.707], [0, 0, 1]])
+        args = dict(normals=np.tile(np.float32([0, 0, 1]), (3, 1)), views=views, f0=np.full((3, 3), 0.9),
+                    roughness=np.float32([0.1, 0.15, 0.2]), environment=faces)
+        local = reference_specular(**args)
+        monkeypatch.setattr(reference, "NEAR_LOBE_ALPHAS", 1e4)  # every texel "near": the full split
+        np.testing.assert_allclose(local, reference_specular(**args), rtol=5e-3)
+
     def test_linear_in_radiance(self, rng):
         a = rng.uniform(0, 1, (6, 8, 8, 3)).astype(np.float32)
         b = rng.uniform(0, 3, (6, 8, 8, 3)).astype(np.float32)

@@ -42,9 +42,9 @@ from inkproof.gloss.environment import (
     environment_from_frame,
 )
 
-#: Largest subdivision of a texel per axis (cost grows as s²): enough for r = 0.05 at 75° on a
-#: 128² cube (s = 16; at 256², s = 8).
-MAX_SUBTEXELS = 16
+#: Largest subdivision of a texel per axis (only texels near the lobe are split,
+#: ``NEAR_LOBE_ALPHAS``): enough for r = 0.05 at 75° on a 64² cube (s = 38).
+MAX_SUBTEXELS = 64
 #: Pixel × texel pairs evaluated at once (~25 float32 temporaries of this size: ≈ 100 MB at 2^20).
 CHUNK_PAIRS = 1 << 20
 #: White-furnace agreement of the reference with the DFG integral where its subdivision
@@ -72,13 +72,39 @@ def _faces(environment) -> np.ndarray:
     return faces
 
 
-def _texels(faces: np.ndarray, s: int):
-    """Directions (T, 3), solid angles (T,), radiance (T, 3) of the n·s cube, parent radiance."""
+def _texels(faces: np.ndarray, s: int, near: np.ndarray | None = None):
+    """Directions (T, 3), solid angles (T,), radiance (T, 3) of the texels to sum: every texel
+    split s × s (the n·s cube, parent radiance), or with ``near`` (6·n² bools) only the texels
+    near the lobe split and the others whole (exact solid angles either way)."""
     n = faces.shape[1]
-    fine = faces if s == 1 else np.repeat(np.repeat(faces, s, axis=1), s, axis=2)
-    dirs = cube_texel_directions(n * s).reshape(-1, 3)
-    omega = cube_texel_solid_angles(n * s).reshape(-1)
-    return dirs, omega, fine.reshape(-1, 3)
+    if near is None or s == 1:
+        fine = faces if s == 1 else np.repeat(np.repeat(faces, s, axis=1), s, axis=2)
+        return cube_texel_directions(n * s).reshape(-1, 3), cube_texel_solid_angles(n * s).reshape(-1), fine.reshape(-1, 3)
+    from inkproof.gloss.environment import _face_st_to_direction, _rect_solid_angle
+
+    far = ~near
+    parents = np.flatnonzero(near)
+    face, rem = np.divmod(parents, n * n)
+    row, col = np.divmod(rem, n)
+    # child centres and bounds in face coordinates, (P, s, s)
+    s0 = (col[:, None, None] + np.arange(s)[None, None, :] / s) / n
+    t0 = (row[:, None, None] + np.arange(s)[None, :, None] / s) / n
+    sc0, tc0 = 2 * s0 - 1, 2 * t0 - 1
+    step = 2.0 / (n * s)
+    omega_near = _rect_solid_angle(sc0, sc0 + step, tc0, tc0 + step).reshape(-1)
+    dirs_near = _face_st_to_direction(np.broadcast_to(face[:, None, None], s0.shape),
+                                      s0 + 0.5 / (n * s), t0 + 0.5 / (n * s)).reshape(-1, 3)
+    flat = faces.reshape(-1, 3)
+    dirs = np.concatenate([cube_texel_directions(n).reshape(-1, 3)[far], dirs_near])
+    omega = np.concatenate([cube_texel_solid_angles(n).reshape(-1)[far], omega_near.astype(np.float32)])
+    radiance = np.concatenate([flat[far], np.repeat(flat[parents], s * s, axis=0)])
+    return dirs.astype(np.float32), omega.astype(np.float32), radiance.astype(np.float32)
+
+
+#: Texels within this many α (in l, around each pixel's mirror direction, plus a texel) are split;
+#: beyond, the GGX lobe holds < 0.5 % of its mass (tail beyond θh ≈ α² / tan² θh) and varies
+#: slowly across a texel, so whole texels integrate it.
+NEAR_LOBE_ALPHAS = 30.0
 
 
 def reference_specular(*, normals, views, f0, roughness, environment, include_light: bool = False,
@@ -113,7 +139,13 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
     out = np.zeros((count, 3), np.float64)
     for s in np.unique(s_of[facing]) if facing.any() else []:
         rows = np.flatnonzero(facing & (s_of == s))
-        dirs, omega, radiance = _texels(faces, int(s))
+        near = None
+        if s > 1:  # split only the texels near these pixels' lobes
+            refl = 2 * NoV_signed[rows, None] * nrm[rows] - v[rows]
+            reach = NEAR_LOBE_ALPHAS * float((r[rows].astype(np.float64) ** 2).max()) + 2.5 * math.pi / (2 * n0)
+            parent_dirs = cube_texel_directions(n0).reshape(-1, 3)
+            near = (parent_dirs @ refl.T).max(axis=1) > math.cos(min(reach, math.pi))
+        dirs, omega, radiance = _texels(faces, int(s), near)
         n_tex = dirs.shape[0]
         px_chunk = max(1, min(len(rows), CHUNK_PAIRS // 4096))
         tex_chunk = max(4096, CHUNK_PAIRS // px_chunk)
