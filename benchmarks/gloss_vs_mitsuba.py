@@ -17,10 +17,13 @@ multiple-scattering factor as the shading) gives the truth; per cell:
   specular, the hue clamp and the sRGB encode as ``reference.scene_lab`` (no 8-bit rounding);
 * ``noise``: Mitsuba's relative standard error (independent passes).
 
-Also (full mode) Schlick against the conductor Fresnel of the ink's n + ik: Mitsuba with the exact
-conductor F as the truth, ΔE00 of Mitsuba-with-Schlick (i.e. the best any Schlick shading can
-do) per cell; and the shade time of the default (``kernel.add_gloss``, 512 × 384 fully metallic,
-best of several frames), which must stay ≤ 6 ms (the live target).
+Also: speed against accuracy of every shading method (``paper-mip`` — the paper's, ``paper-mip-dfg``,
+``light-only``, and the default) with Mitsuba as the truth: ΔE00 mean / p95 over the grid and the
+shade time (``kernel.add_gloss``, 512 × 384 fully metallic gold, best of several frames; the live
+target is ≤ 6 ms on an idle 2-core machine), and whether the default is on the edge (no method both
+faster and more accurate). Full mode: Schlick against the conductor Fresnel of the ink's n + ik —
+Mitsuba with the exact conductor F as the truth, ΔE00 of Mitsuba-with-Schlick (the best any Schlick
+shading can do) per cell.
 
 Targets (issue #12): reference within 2 % of Mitsuba; default within 0.9–1.1 for r ≤ 0.5 with
 ΔE00 mean ≤ 1.0, p95 ≤ 2.5. ``--quick``: studio and the webcam frame, 64² cubes, fewer samples
@@ -60,6 +63,8 @@ GOLD = reference.SCENE_INKS["gold"]
 GOLD_ETA = (0.156, 0.424, 1.383)
 GOLD_K = (3.602, 2.472, 1.915)
 REC709_Y = np.array([0.2126, 0.7152, 0.0722])
+#: The other shading methods, charted against the default for speed and accuracy (Mitsuba the truth).
+OTHER_METHODS = ("paper-mip", "paper-mip-dfg", "light-only")
 
 
 def environments(names, face: int):
@@ -95,6 +100,7 @@ def measure(env, patch, *, spp: int, passes: int, conductor: bool) -> list[dict]
                     roughness=np.full(n, r, np.float32))
         ref = reference.reference_specular(**args, environment=env)
         default = shading.specular(**args, environment=env, method="split-sum")
+        others = {m: shading.specular(**args, environment=env, method=m) for m in OTHER_METHODS}
         for i, theta in enumerate(VIEWS_DEG):
             truth, se = patch.radiance(view=views[i], roughness=r, f0=f0, spp=spp, passes=passes, seed=i)
             row = {"roughness": r, "view_deg": theta, "mitsuba_Y": float(truth @ REC709_Y),
@@ -104,6 +110,8 @@ def measure(env, patch, *, spp: int, passes: int, conductor: bool) -> list[dict]
             lab = displayed_lab(np.stack([truth, default[i], ref[i]]))
             row["de00_default"] = float(reference.delta_e00(lab[1], lab[0]))
             row["de00_reference"] = float(reference.delta_e00(lab[2], lab[0]))
+            for m, spec in others.items():
+                row[f"de00_{m}"] = float(reference.delta_e00(displayed_lab(spec[i][None])[0], lab[0]))
             if conductor:
                 exact, _ = patch.radiance(view=views[i], roughness=r, bsdf="conductor", eta=GOLD_ETA, k=GOLD_K,
                                           spp=spp, passes=passes, seed=i)
@@ -114,7 +122,9 @@ def measure(env, patch, *, spp: int, passes: int, conductor: bool) -> list[dict]
     return rows
 
 
-def shade_ms(face: int, repeats: int) -> float:
+def shade_ms(face: int, repeats: int, method: str = "split-sum") -> float:
+    """Best ms per frame of ``kernel.add_gloss`` (fully metallic gold, 512 × 384, the prefilter
+    excluded: it is per environment)."""
     from live_fps import page_pixels  # benchmarks/live_fps.py: the gold test page
 
     from _common import best_of
@@ -122,8 +132,9 @@ def shade_ms(face: int, repeats: int) -> float:
     env = environment_from_frame(reference.default_frame(), face_size=face)
     px = page_pixels(384, 512, 72.0)
     buf = np.zeros((384 * 512, 3), np.float32)
-    kernel.add_gloss(buf, px, env, (-149.0, 141.0, 647.0))
-    return 1e3 * best_of(lambda: kernel.add_gloss(buf, px, env, (-149.0, 141.0, 647.0)), repeats)
+    eye = (-149.0, 141.0, 647.0)
+    kernel.add_gloss(buf, px, env, eye, method=method)
+    return 1e3 * best_of(lambda: kernel.add_gloss(buf, px, env, eye, method=method), repeats)
 
 
 def main(argv=None) -> int:
@@ -151,7 +162,14 @@ def main(argv=None) -> int:
             for row in measure(env, patch, spp=spp, passes=passes, conductor=not quick):
                 rows.append({"environment": name, "face": face, **row})
             progress.advance(task)
-    ms = shade_ms(face, 3 if quick else 10)
+    ms = {m: shade_ms(face, 3 if quick else 10, m) for m in ("split-sum",) + OTHER_METHODS}
+    speed = [{"method": m, "shade_ms_512x384": ms[m],
+              "de00_mean": float(np.mean([r["de00_default" if m == "split-sum" else f"de00_{m}"] for r in rows])),
+              "de00_p95": float(np.percentile([r["de00_default" if m == "split-sum" else f"de00_{m}"] for r in rows], 95))}
+             for m in ms]
+    for row in speed:
+        row["on_edge"] = not any(o["shade_ms_512x384"] <= row["shade_ms_512x384"] and o["de00_mean"] < row["de00_mean"]
+                                 for o in speed if o is not row)
     seconds = time.perf_counter() - start
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -160,7 +178,7 @@ def main(argv=None) -> int:
         writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
-    _chart(rows, args.out / "gloss_vs_mitsuba.png")
+    _chart(rows, speed, args.out / "gloss_vs_mitsuba.png")
 
     table = Table(title=f"gloss vs Mitsuba 3 (gold, {face}² cubes, {spp * passes} samples)")
     for col in ("environment", "r", "view", "noise", "ref/mi", "default/mi", "ΔE00 default"):
@@ -187,7 +205,11 @@ def main(argv=None) -> int:
         "default_de00_r_le_0.5_mean": round(float(np.mean([r["de00_default"] for r in low])), 3),
         "default_de00_r_le_0.5_p95": round(float(np.percentile([r["de00_default"] for r in low], 95)), 3),
         "mitsuba_noise_max": round(float(max(r["noise"] for r in rows)), 4),
-        "shade_ms_512x384": round(ms, 3),
+        "shade_ms_512x384": round(ms["split-sum"], 3),
+        "methods": {r["method"]: {"shade_ms_512x384": round(r["shade_ms_512x384"], 3),
+                                  "de00_mean": round(r["de00_mean"], 3), "de00_p95": round(r["de00_p95"], 3),
+                                  "on_edge": r["on_edge"]} for r in speed},
+        "default_on_edge": next(r["on_edge"] for r in speed if r["method"] == "split-sum"),
         "seconds": round(seconds, 1),
     }
     if not quick:
@@ -200,14 +222,27 @@ def main(argv=None) -> int:
     return 0
 
 
-def _chart(rows, path: Path) -> None:
+def _chart(rows, speed, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = sorted({r["environment"] for r in rows})
-    fig, axes = plt.subplots(1, len(VIEWS_DEG), figsize=(4 * len(VIEWS_DEG), 3.6), sharey=True)
+    fig, axes = plt.subplots(1, len(VIEWS_DEG) + 1, figsize=(4 * (len(VIEWS_DEG) + 1), 3.6))
+    ax = axes[-1]
+    for r in speed:
+        ax.errorbar(r["shade_ms_512x384"], r["de00_mean"], yerr=[[0], [r["de00_p95"] - r["de00_mean"]]], fmt="o",
+                    capsize=3, color="C3" if r["method"] == "split-sum" else "C0")
+        ax.annotate(r["method"] + (" (default)" if r["method"] == "split-sum" else ""),
+                    (r["shade_ms_512x384"], r["de00_mean"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+    ax.axvline(6.0, color="k", lw=0.8, ls="--")
+    ax.set_xlabel("shade ms, 512 × 384 (live target 6 ms)")
+    ax.set_ylabel("ΔE00 vs Mitsuba (mean, bar to p95)")
+    ax.set_title("speed against accuracy")
+    axes = axes[:-1]
+    for ax in axes[1:]:
+        ax.sharey(axes[0])
     for ax, theta in zip(axes, VIEWS_DEG):
         for name in names:
             cell = [r for r in rows if r["environment"] == name and r["view_deg"] == theta]

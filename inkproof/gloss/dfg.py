@@ -5,7 +5,8 @@ level per roughness).
 
     ∫ L(l) f_r(v, l) NoL dω_l  ≈  LD(r_mirror, r) · (f0 · A(NoV, r) + B(NoV, r))
 
-    LD(R, r)  = ∫ L(l) D(h) NoL dω / ∫ D(h) NoL dω      with n = v = R (Karis's assumption)
+    LD(R, r)  = ∫ L(l) D(h) V NoL dω / ∫ D(h) V NoL dω  for the flat page (n = +z) and the view
+                                                        v that mirrors into R (Karis: n = v = R)
     A(NoV, r) = ∫ D V (1 − F_c) NoL dω,   B = ∫ D V F_c NoL dω,   F_c = (1 − VoH)⁵
 
 (F = f0 + (1 − f0) F_c is Schlick's, so ∫ D V F NoL dω = f0·A + B exactly.)
@@ -22,9 +23,13 @@ against 512 × 256 nodes: error ≤ 1e-4 for NoV ≥ 0.25, ≤ 3.4e-3 at NoV →
 Prefiltered environment: level 0 is the environment's own level 0 (a mirror, α = 0); level
 j ≥ 1 is the GGX-weighted convolution for α_j = α_1 · 2^((j − 1)/S) (S = ``PREFILTER_STEPS``
 levels per doubling of α), the last level α = 1. Each output texel R is the normalised sum over
-the texels l of one box-mip level of the environment (the source, chosen so its texels are about
-2 α_j wide), weight D(h) · NoL · Ω_l, h = normalize(R + l), over the support where D is at least
-``PREFILTER_EPSILON`` of its peak. Deterministic, no sampling. Cost: measured by
+source texels l of the page's own lobe for the view that mirrors into R about the page normal
+(n = +z, ``plane_normal``; v = 2 (n·R) n − R), weight Ω_l · NoL · V(NoV, NoL) · D(h), h ∝ v + l —
+the integrand of the reflected radiance without F (docs/model.md §8). The weight is split exactly
+into a core max(D − D_e, 0), D_e = ``PREFILTER_EPSILON`` · D_peak, summed over the texels of one
+box-mip level (texels about 2 α_j wide) in the cone around R that holds its support, and a tail
+min(D, D_e), summed from the ``PREFILTER_TAIL_FACE``² level onto ``PREFILTER_TAIL_OUT``² faces and
+looked up bilinearly (``tail_at``). Deterministic, no sampling. Cost: measured by
 ``benchmarks/gloss_speed_accuracy.py`` (numba kernel in ``inkproof.gloss.kernel``; without numba a
 dense numpy fallback, same arithmetic, much slower).
 """
@@ -176,9 +181,10 @@ PREFILTER_MIN_SOURCE = 16
 #: the weight varies little across 2α); a coarser output (2α) costs 0.1–0.4 ΔE00 below r = 0.2.
 OUT_TEXELS_PER_ALPHA = 1.0
 SOURCE_TEXELS_PER_ALPHA = 0.5
-#: Support of the convolution: directions where D ≥ ε · D(peak). For GGX the D·NoH mass beyond
-#: that cone is ≈ √ε (3 %), which the normalisation gives back to the core; ε = 1e-2 (10 %) is
-#: 2× cheaper but measured 0.05 ΔE00 worse on the HDR studio presets.
+#: Where the weight's core ends and its tail begins: D ≥ ε · D(peak). The split is exact (the
+#: tail is summed from a coarse level, not dropped); ε sets the cost. Dropping the tail instead,
+#: as before issue #12, lost the ≈ √ε (3 %) of D·NoH mass that carries a bright softbox into a
+#: dark reflection: 0.29 × Mitsuba at r = 0.2, normal view, in the studio preset.
 PREFILTER_EPSILON = 1e-3
 
 
