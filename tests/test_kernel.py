@@ -189,6 +189,15 @@ class TestPrefilterKernel:
         np.testing.assert_allclose(kernel.prefilter_level(source, level), dfg.prefilter_level_numpy(source, level),
                                    rtol=self.PREFILTER_RTOL, atol=1e-6)
 
+    @pytest.mark.parametrize("j", [0, 2])
+    def test_core_and_tail_match_the_dense_numpy_convolution(self, env, j):
+        level = dfg.prefilter_plan(env.face_size)[j]
+        assert level.tail_weight > 0
+        source, tail = env.levels[level.source_level], env.levels[level.tail_level]
+        np.testing.assert_allclose(kernel.prefilter_level(source, level, tail),
+                                   dfg.prefilter_level_numpy(source, level, tail_source=tail),
+                                   rtol=self.PREFILTER_RTOL, atol=1e-6)
+
     def test_uniform_radiance_stays_uniform_and_levels_are_cached(self):
         env = environment_from_cube(np.full((6, 16, 16, 3), 0.4, np.float32), source="uniform")
         pre = dfg.prefilter_environment(env, engine="numba")

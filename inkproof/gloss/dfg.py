@@ -163,17 +163,17 @@ def dfg_lookup(NoV, roughness) -> tuple[np.ndarray, np.ndarray]:
 # Prefiltered environment
 # ----------------------------------------------------------------------------------------------
 
-#: Filtered levels per doubling of α. Measured on the accuracy scene against the exact reference
-#: (64² and 128² cubes): one level per doubling is as accurate as two (ΔE00 at r ≥ 0.2 within 0.04)
-#: at half the cost; interpolating in log α between blurs of α and 2α is close enough to the blur
-#: in between once the lobes are wider than a texel.
-PREFILTER_STEPS = 1
+#: Filtered levels per doubling of α. With the page's own lobe (grazing views, off-specular light)
+#: LD changes fast with α: between levels α and 2α the blur in between was 10–25 % off at 60–75°
+#: (Mitsuba, studio, r 0.35–0.7); two levels per doubling bring it within 4 %.
+PREFILTER_STEPS = 2
 #: Largest face of a filtered level. Sharper lobes than its texel fall between level 0 (the
-#: unfiltered map) and level 1; capping keeps a 256² environment's prefilter near 128²'s cost.
-PREFILTER_MAX_FACE = 128
-#: Smallest face of a filtered level: bilinear clamp-to-edge on 8×8 faces keeps even the broadest
-#: lobe's radiance continuous to ~1/16 of a face across face seams.
-PREFILTER_MIN_FACE = 8
+#: unfiltered map) and level 1 (measured at 64²: r = 0.05–0.1 within 4 % of Mitsuba); 64 keeps the
+#: viewer's atlas of a 512² cube within 8192 rows (6708) with two levels per doubling.
+PREFILTER_MAX_FACE = 64
+#: Smallest face of a filtered level: the page's lobe near the horizon changes within a few
+#: degrees of R; on 8² faces (11° texels) a rough level was 5–25 % off at 60–75°, on 32² within 4 %.
+PREFILTER_MIN_FACE = 32
 #: Smallest source face: a lobe as wide as the hemisphere still meets 6 × 16² texels.
 PREFILTER_MIN_SOURCE = 16
 #: Output texels ≈ α wide (OUT = 1); source texels ≈ 2α wide (SOURCE = 0.5 per α): a coarser
