@@ -176,11 +176,11 @@ PREFILTER_MAX_FACE = 64
 PREFILTER_MIN_FACE = 32
 #: Smallest source face: a lobe as wide as the hemisphere still meets 6 × 16² texels.
 PREFILTER_MIN_SOURCE = 16
-#: Output texels ≈ α wide (OUT = 1); source texels ≈ 2α wide (SOURCE = 0.5 per α): a coarser
-#: source is 4× cheaper and measured no less accurate (the box mip keeps exact texel means and
-#: the weight varies little across 2α); a coarser output (2α) costs 0.1–0.4 ΔE00 below r = 0.2.
+#: Output texels ≈ α wide (OUT = 1); source texels ≈ α wide (SOURCE = 1 per α): the page's lobe is
+#: 2α·NoV wide across the plane of incidence, and sources 2α wide left r = 0.2 15–25 % off at
+#: 0–75° (Mitsuba, studio); α-wide sources are within 5 %.
 OUT_TEXELS_PER_ALPHA = 1.0
-SOURCE_TEXELS_PER_ALPHA = 0.5
+SOURCE_TEXELS_PER_ALPHA = 1.0
 #: Where the weight's core ends and its tail begins: D ≥ ε · D(peak). The split is exact (the
 #: tail is summed from a coarse level, not dropped); ε sets the cost. Dropping the tail instead,
 #: as before issue #12, lost the ≈ √ε (3 %) of D·NoH mass that carries a bright softbox into a
