@@ -76,7 +76,7 @@ from urllib.parse import unquote_to_bytes
 import numpy as np
 
 from inkproof.errors import DeviceError, InputError
-from inkproof.job import PROCESS_INKS, Job, Separation
+from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job, Separation
 
 __all__ = [
     "DEFAULT_DPI",
@@ -89,6 +89,7 @@ __all__ = [
     "Box",
     "Engine",
     "PdfPageBands",
+    "PdfPageSamples",
     "gs_version",
     "mupdf_version",
     "open_pdf_page",
@@ -96,6 +97,7 @@ __all__ = [
     "pdf_page_count",
     "pdf_page_shape",
     "read_pdf",
+    "read_pdf_samples",
     "reader_warnings",
 ]
 
@@ -540,19 +542,56 @@ def _page_notes(page: _PageInfo, doc: _DocInfo, box: Box, engine_note: str, note
     return tuple(dict.fromkeys(page_notes + list(doc.notes) + notes))  # the worker re-reports repairs
 
 
+@dataclass(frozen=True)
+class PdfPageSamples:
+    """One page as ``read_pdf_samples`` reads it: ``read_pdf``'s ``Job`` (same names, order, dpi,
+    profile and notes) with each plate kept as the engine's 8-bit samples, a quarter of the float32
+    plates' memory. ``samples[i]`` is H×W uint8 for ``names[i]``, subtractive (0 = no ink, 255 =
+    solid); ``job()`` is the float32 ``Job`` (coverage = v / 255, exactly as ``read_pdf`` computes it).
+    """
+
+    names: tuple[str, ...]
+    samples: tuple[np.ndarray, ...]
+    dpi: tuple[float, float]
+    source: Path
+    icc_profile: bytes | None = None
+    icc_description: str | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(height, width) in pixels."""
+        return self.samples[0].shape
+
+    @property
+    def size_mm(self) -> tuple[float, float]:
+        """(width, height) in millimetres, as ``Job.size_mm``."""
+        h, w = self.shape
+        return (w * MM_PER_INCH / self.dpi[0], h * MM_PER_INCH / self.dpi[1])
+
+    def job(self) -> Job:
+        return Job(tuple(Separation(n, _coverage_u8(v)) for n, v in zip(self.names, self.samples)), self.dpi,
+                   self.source, self.icc_profile, self.icc_description, self.notes)
+
+
 def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo, dpi: float,
-            path: Path, engine_note: str, notes: list[str], box: Box) -> Job:
-    """Plates → Job: process inks first (all four, always), then the painted spots."""
+            path: Path, engine_note: str, notes: list[str], box: Box) -> Job | PdfPageSamples:
+    """Plates → Job (float32 planes) or PdfPageSamples (uint8 planes): process inks first (all
+    four, always), then the painted spots."""
     process = {n: c for n, c in planes if n in PROCESS_INKS}
     spots = [(n, c) for n, c in planes if n not in PROCESS_INKS]
-    shape = next(iter(c.shape for _, c in planes))
-    separations = [Separation(n, process.get(n, np.zeros(shape, np.float32))) for n in PROCESS_INKS]
+    shape, dtype = next(iter((c.shape, c.dtype) for _, c in planes))
+    plates = [(n, process.get(n, np.zeros(shape, dtype))) for n in PROCESS_INKS]
     painted, unpainted = [], []
     for name, coverage in spots:
         (painted if coverage.any() else unpainted).append((name, coverage))
-    separations += [Separation(n, c) for n, c in painted]
+    plates += painted
     page_notes = _page_notes(page, doc, box, engine_note, notes, [n for n, _ in painted], [n for n, _ in unpainted])
-    return Job(tuple(separations), (dpi, dpi), path, doc.icc_profile, doc.icc_description, page_notes)
+    if dtype == np.uint8:
+        return PdfPageSamples(tuple(n for n, _ in plates), tuple(c for _, c in plates), (dpi, dpi), path,
+                              doc.icc_profile, doc.icc_description, page_notes)
+    return Job(tuple(Separation(n, c) for n, c in plates), (dpi, dpi), path, doc.icc_profile, doc.icc_description,
+               page_notes)
 
 
 def _coverage_u8(samples: np.ndarray) -> np.ndarray:
@@ -560,17 +599,18 @@ def _coverage_u8(samples: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(samples, dtype=np.float32) * np.float32(1.0 / 255.0)
 
 
-def _whole_planes(raster) -> list[tuple[str, np.ndarray]]:
-    """Every plane of a raster (``_MupdfRaster`` or ``_GsRaster``) as float32 coverage, read in bands
-    of whole strips (the band reader's rows, so both readers see the same samples)."""
+def _whole_planes(raster, samples: bool = False) -> list[tuple[str, np.ndarray]]:
+    """Every plane of a raster (``_MupdfRaster`` or ``_GsRaster``) as float32 coverage (``samples``:
+    as its uint8 samples), read in bands of whole strips (the band reader's rows, so both readers
+    see the same samples)."""
     h, w = raster.shape
-    planes = [np.empty((h, w), np.float32) for _ in raster.inks]
+    planes = [np.empty((h, w), np.uint8 if samples else np.float32) for _ in raster.inks]
     step = _rows_per_band(raster.strip_rows, w, _SCAN_PX)
     for r0 in range(0, h, step):
         r1 = min(h, r0 + step)
         raw = raster.rows(r0, r1)
         for i, plane in enumerate(planes):
-            plane[r0:r1] = _coverage_u8(raw[..., i])
+            plane[r0:r1] = raw[..., i] if samples else _coverage_u8(raw[..., i])
     return list(zip(raster.inks, planes))
 
 
@@ -790,13 +830,14 @@ def _warning_notes(warnings: Sequence[str], engine: str = "MuPDF") -> list[str]:
     return out
 
 
-def _render_mupdf(worker: _MupdfWorker, path: Path, doc: _DocInfo, dpi: float, box: Box) -> list[Job]:
+def _render_mupdf(worker: _MupdfWorker, path: Path, doc: _DocInfo, dpi: float, box: Box,
+                  samples: bool = False) -> list[Job] | list[PdfPageSamples]:
     jobs = []
     for info in doc.pages:
         notes: list[str] = []
         raster = _MupdfRaster(worker, info, dpi, path, notes)
         try:
-            planes = _whole_planes(raster)
+            planes = _whole_planes(raster, samples)
             notes += _warning_notes(raster.take_warnings())
         finally:
             raster.close()
@@ -1049,14 +1090,15 @@ class _GsRaster:
         self._plates = []
 
 
-def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float) -> list[Job]:
-    jobs: dict[int, Job] = {}
+def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float,
+               samples: bool = False) -> list[Job] | list[PdfPageSamples]:
+    jobs: dict[int, Job | PdfPageSamples] = {}
     run = _GsRun(path, doc, dpi, timeout)
     try:
         for info in run.order:
             notes: list[str] = []
             raster = run.raster(info, notes)
-            planes = _whole_planes(raster)
+            planes = _whole_planes(raster, samples)
             raster.close()
             jobs[info.number] = _finish(planes, info, doc, dpi, path, run.engine_note(), notes, box)
     finally:
@@ -1237,13 +1279,27 @@ def read_pdf(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | S
     Ghostscript or MuPDF failing, timing out or (MuPDF) out of its memory limit. ``DeviceError``:
     PyMuPDF or Ghostscript missing.
     """
+    return _read(path, dpi, pages, engine, box, timeout, memory_mb, samples=False)
+
+
+def read_pdf_samples(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | Sequence[int] | None = None,
+                     engine: Engine = "mupdf", box: Box = "trim", timeout: float = PDF_TIMEOUT_S,
+                     memory_mb: float = MUPDF_MEMORY_MB) -> list[PdfPageSamples]:
+    """``read_pdf`` with each plate kept as the engine's uint8 samples (``PdfPageSamples``; its
+    ``job()`` is ``read_pdf``'s ``Job``): for checks that need no float coverage, at a quarter of
+    the memory (a Letter page at 600 dpi: 34 MB a plate instead of 135 MB). Domain, notes and
+    errors as ``read_pdf``."""
+    return _read(path, dpi, pages, engine, box, timeout, memory_mb, samples=True)
+
+
+def _read(path, dpi, pages, engine, box, timeout, memory_mb, *, samples: bool):
     path = Path(path)
     dpi = _check_options(path, engine, box, dpi)
     if engine == "gs":
-        return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout))
+        return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout), samples)
     worker = _MupdfWorker(path, float(timeout), float(memory_mb))  # its imports overlap the structure read
     try:
-        return _render_mupdf(worker, path, _read_structure(path, pages, box), dpi, box)
+        return _render_mupdf(worker, path, _read_structure(path, pages, box), dpi, box, samples)
     finally:
         worker.close()
 

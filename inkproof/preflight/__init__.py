@@ -71,7 +71,8 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
     raster resolution of a PDF (None = the rule set's ``check-dpi``). Raises ``InkproofError`` when
     the file cannot be read."""
     from inkproof.inks import InkLibrary
-    from inkproof.io import read_job, read_pdf
+    from inkproof.io import read_job
+    from inkproof.io.pdf import read_pdf_samples
 
     rules = rules if isinstance(rules, RuleSet) else load_rules(rules)
     press = press or rules.press
@@ -79,7 +80,7 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
     path = Path(path)
     pdf = path.is_file() and _is_pdf(path)
     if pdf:
-        jobs = read_pdf(path, dpi=float(dpi or rules["check-dpi"]))
+        jobs = read_pdf_samples(path, dpi=float(dpi or rules["check-dpi"]))  # uint8: a quarter of float32
     else:
         jobs = [read_job(path, dpi=dpi)]
     pages = [check_page(j, rules=rules, library=library, press=press, display=display, page=i + 1, is_pdf=pdf)

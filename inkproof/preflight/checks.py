@@ -32,11 +32,14 @@ from __future__ import annotations
 import hashlib
 import re
 from dataclasses import dataclass, field
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from scipy import ndimage
 
 from inkproof.inks import InkLibrary
+from inkproof.io.pdf import PdfPageSamples
 from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job
 from inkproof.preflight.rules import RuleSet
 
@@ -52,6 +55,11 @@ MIN_DISC_RADIUS_PX = 0.5
 _EIGHT = np.ones((3, 3), bool)
 #: Overlaps narrower than 3 px are the anti-aliased edges of a knockout, not ink printed together.
 _FRINGE = np.ones((3, 3), bool)
+#: The float32 coverage of each 8-bit sample, computed as the PDF reader computes it (``v`` ·
+#: float32(1/255)), so a check on ``PdfPageSamples`` sees exactly the values of ``read_pdf``'s Job.
+_LEVELS = np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)
+#: Pixels per band of the checks that go row band by row band (float32 sums, histograms).
+_BAND_PX = 1 << 20
 
 
 @dataclass
@@ -80,15 +88,83 @@ class Finding:
 
 @dataclass
 class PageResult:
-    """Findings of one page plus what the reports draw: per-ink stats and the TAC map (percent)."""
+    """Findings of one page plus what the reports draw: per-ink stats, the checked page (``job``: a
+    ``Job`` or a PDF's ``PdfPageSamples``) and, on demand, its float32 ``proof_job`` and TAC map."""
 
     page: int
-    job: Job
+    job: Job | PdfPageSamples
     findings: list[Finding]
     inks: list[dict]
-    tac_percent: np.ndarray
     metallic_inks: list[str]
     unknown_inks: list[str]
+
+    def proof_job(self) -> Job:
+        """The page as a float32 ``Job`` (for the proof the HTML report draws)."""
+        return self.job if isinstance(self.job, Job) else self.job.job()
+
+    @cached_property
+    def tac_percent(self) -> np.ndarray:
+        """H×W float32 total area coverage in percent (made when a report draws it: not kept by the checks)."""
+        planes = [c for _, c in _plates(self.job)]
+        return _percent_sum(planes, 0, self.job.shape[0], self.job.shape)
+
+
+class _Plate(NamedTuple):
+    """One plate as the checks see it: ``plane`` is H×W float32 coverage in [0, 1] (a ``Job``) or
+    uint8 samples, coverage = ``_LEVELS[v]`` (``PdfPageSamples``)."""
+
+    name: str
+    plane: np.ndarray
+
+    @property
+    def is_process(self) -> bool:
+        return self.name in PROCESS_INKS
+
+
+def _plates(job: Job | PdfPageSamples) -> list[_Plate]:
+    if isinstance(job, PdfPageSamples):
+        return [_Plate(n, v) for n, v in zip(job.names, job.samples)]
+    return [_Plate(s.name, s.coverage) for s in job.separations]
+
+
+def _row_bands(shape: tuple[int, int]):
+    """(r0, r1) row ranges of at most ``_BAND_PX`` pixels (at least one row) covering ``shape``."""
+    step = max(1, _BAND_PX // max(shape[1], 1))
+    for r0 in range(0, shape[0], step):
+        yield r0, min(shape[0], r0 + step)
+
+
+def _coverage_rows(plane: np.ndarray, r0: int, r1: int) -> np.ndarray:
+    """Rows ``r0``…``r1`` of a plate as float32 coverage (a view for float32, a lookup for uint8)."""
+    rows = plane[r0:r1]
+    return _LEVELS[rows] if rows.dtype == np.uint8 else rows
+
+
+def _percent_sum(planes: list[np.ndarray], r0: int, r1: int, shape: tuple[int, int]) -> np.ndarray:
+    """Σ coverage × 100 over ``planes`` on rows ``r0``…``r1``, float32, added plane by plane in
+    order (the same float32 sums, whichever rows a band holds)."""
+    out = np.zeros((r1 - r0, shape[1]), np.float32)
+    for plane in planes:
+        out += _coverage_rows(plane, r0, r1)
+    out *= 100.0
+    return out
+
+
+def _mean_coverage(plane: np.ndarray) -> float:
+    """Mean coverage in [0, 1]; of uint8 samples, from their histogram (exact sums in float64)."""
+    if plane.dtype != np.uint8:
+        return float(plane.mean())
+    hist = np.zeros(256, np.int64)
+    for r0, r1 in _row_bands(plane.shape):
+        hist += np.bincount(plane[r0:r1].ravel(), minlength=256)
+    return float(hist @ _LEVELS.astype(np.float64)) / plane.size
+
+
+def _at_least(plane: np.ndarray, level: float) -> np.ndarray:
+    """Coverage ≥ ``level`` (bool): for uint8 samples through a table of the 256 float32 levels."""
+    if plane.dtype == np.uint8:
+        return (_LEVELS >= level)[plane]
+    return plane >= level
 
 
 def pixel_area_mm2(dpi: tuple[float, float]) -> float:
@@ -238,9 +314,8 @@ def speck_mask(mask: np.ndarray, min_area_px: float) -> tuple[np.ndarray, int]:
     if n == 0:
         return np.zeros_like(mask, bool), 0
     sizes = np.zeros(n + 1, np.int64)  # np.bincount of the whole page would copy the labels as int64
-    step = max(1, (1 << 20) // max(labels.shape[-1], 1))
-    for r0 in range(0, labels.shape[0], step):
-        sizes += np.bincount(labels[r0:r0 + step].ravel(), minlength=n + 1)
+    for r0, r1 in _row_bands(labels.shape):
+        sizes += np.bincount(labels[r0:r1].ravel(), minlength=n + 1)
     small = np.flatnonzero(sizes < min_area_px)
     small = small[small > 0]
     return _label_mask(labels, small), int(small.size)
@@ -261,27 +336,35 @@ def _profile_digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, display: str = "sRGB",
-               page: int = 1, is_pdf: bool = False) -> PageResult:
-    """Every check on one page. Pure: reads ``job``, returns findings and the maps reports draw."""
+def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary, press: str,
+               display: str = "sRGB", page: int = 1, is_pdf: bool = False) -> PageResult:
+    """Every check on one page. Pure: reads ``job`` (a ``Job``, or a PDF page's uint8 samples: the
+    same findings at a quarter of the plates' memory), returns findings and what reports draw.
+
+    Page-sized float32 sums (TAC, process ink) are made in row bands, never for the whole page.
+    """
     sev = rules.severity
     dpi = job.dpi
+    shape = job.shape
     px_area = pixel_area_mm2(dpi)
-    page_area = job.shape[0] * job.shape[1] * px_area
     thr = rules["ink-threshold-percent"] / 100.0
     findings: list[Finding] = []
     inks_info: list[dict] = []
-    found = {s.name: library.find(s.name) for s in job.separations}
-    metallic = [s for s in job.separations if found[s.name] is not None and found[s.name].is_metallic]
-    unknown = [s.name for s in job.separations if found[s.name] is None]
+    plates = _plates(job)
+    plane = {}
+    for s in plates:  # the first plate of a name, as Job.coverage finds it
+        plane.setdefault(s.name, s.plane)
+    found = {s.name: library.find(s.name) for s in plates}
+    metallic = [s for s in plates if found[s.name] is not None and found[s.name].is_metallic]
+    unknown = [s.name for s in plates if found[s.name] is None]
 
     # separations present, with coverage
-    for s in job.separations:
+    for s in plates:
         ink = found[s.name]
         kind = "unknown" if ink is None else ink.kind
-        printed = s.coverage > 0
-        mean = float(s.coverage.mean()) * 100 if s.coverage.size else 0.0
-        share = float(printed.mean()) * 100 if s.coverage.size else 0.0
+        printed = s.plane > 0
+        mean = _mean_coverage(s.plane) * 100 if s.plane.size else 0.0
+        share = float(printed.mean()) * 100 if s.plane.size else 0.0
         inks_info.append({"name": s.name, "kind": kind, "definition": None if ink is None else ink.name,
                           "coverage_percent": round(mean, 3), "area_percent": round(share, 3)})
         findings.append(_spatial("separations", "info", f"{s.name} ({kind}): mean coverage {mean:.1f} %, "
@@ -290,26 +373,27 @@ def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, dis
 
     # spot names
     for name in unknown:
-        cov = job.coverage(name)
+        cov = plane[name]
         findings.append(_spatial("unknown-spot", sev["unknown-spot"],
                                  f"spot ink {name!r} is not in the ink library: add it with --inks FILE",
                                  cov > 0, dpi, page, [name]))
     for group in duplicate_groups(list(job.names), library):
-        union = np.zeros(job.shape, bool)
+        union = np.zeros(shape, bool)
         for n in group:
-            union |= job.coverage(n) > 0
+            union |= plane[n] > 0
         findings.append(_spatial("duplicate-spot", sev["duplicate-spot"],
                                  f"{', '.join(repr(n) for n in group)} look like one ink and would make "
                                  f"{len(group)} plates; rename them to one name", union, dpi, page, group))
 
     # total area coverage
-    tac = np.zeros(job.shape, np.float32)
-    for s in job.separations:
-        tac += s.coverage
-    tac *= 100.0
     limit = rules["tac-limit-percent"]
-    tac_max = float(tac.max()) if tac.size else 0.0
-    over = tac > limit + TAC_TOL_PERCENT
+    tac_max = 0.0
+    over = np.zeros(shape, bool)
+    for r0, r1 in _row_bands(shape):
+        tac = _percent_sum([s.plane for s in plates], r0, r1, shape)
+        tac_max = max(tac_max, float(tac.max()))
+        over[r0:r1] = tac > limit + TAC_TOL_PERCENT
+    del tac
     over_area = float(np.count_nonzero(over)) * px_area
     if over_area >= rules["tac-min-area-mm2"] and over_area > 0:
         f = _spatial("tac", sev["tac"], f"total area coverage up to {tac_max:.0f} % (limit {limit:g} %) "
@@ -320,8 +404,8 @@ def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, dis
     findings.append(f)
 
     # metallic inks
-    metal_masks = {s.name: s.coverage >= thr for s in metallic}
-    all_metal = np.zeros(job.shape, bool)
+    metal_masks = {s.name: _at_least(s.plane, thr) for s in metallic}
+    all_metal = np.zeros(shape, bool)
     for m in metal_masks.values():
         all_metal |= m
     min_line = rules["metallic-min-line-mm"]
@@ -352,22 +436,24 @@ def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, dis
                                  f"(maximum {fmax:g} %)", all_metal, dpi, page, [s.name for s in metallic],
                                  value=frac, limit=fmax))
 
-    # ink stacking: process over / under metallic
-    process = np.zeros(job.shape, np.float32)  # c + m + y + k, plane by plane (not an H×W×4 stack)
-    for name in PROCESS_INKS:
-        plane = job.coverage(name)
-        if plane is not None:
-            process += plane
-    process *= 100.0
+    # ink stacking: process over / under metallic (c + m + y + k in row bands, never a page of float32)
     policy = rules["overprint-policy"]
-    first_process = next((i for i, s in enumerate(job.separations) if s.is_process), len(job.separations))
+    first_process = next((i for i, s in enumerate(plates) if s.is_process), len(plates))
     tint_max = rules["metallic-overprint-max-percent"]
-    for i, s in enumerate(job.separations):
+    process_planes = [plane[n] for n in PROCESS_INKS if n in plane]
+    if metal_masks:
+        inked = np.zeros(shape, bool)  # process > overlap-threshold-percent
+        tinted = np.zeros(shape, bool)  # process > metallic-overprint-max-percent (+ tolerance)
+        for r0, r1 in _row_bands(shape):
+            process = _percent_sum(process_planes, r0, r1, shape)
+            inked[r0:r1] = process > rules["overlap-threshold-percent"]
+            tinted[r0:r1] = process > tint_max + TAC_TOL_PERCENT
+        del process
+    for i, s in enumerate(plates):
         if s.name not in metal_masks:
             continue
         mask = metal_masks[s.name]
-        overlap = ndimage.binary_opening(mask & (process > rules["overlap-threshold-percent"]),
-                                         structure=_FRINGE)
+        overlap = ndimage.binary_opening(mask & inked, structure=_FRINGE)
         if not overlap.any():
             continue
         process_over = i < first_process  # the metal goes down first: process prints over it
@@ -377,16 +463,16 @@ def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, dis
                     else "requires the process inks to be knocked out under the metallic")
             findings.append(_spatial("metallic-overprint", sev["metallic-overprint"],
                                      f"process ink printed {where} {s.name}: overprint-policy = {policy} {rule}",
-                                     overlap, dpi, page, [s.name, *[p.name for p in job.separations if
-                                                                    p.is_process and (p.coverage[overlap] > 0).any()]]))
+                                     overlap, dpi, page, [s.name, *[p.name for p in plates if
+                                                                    p.is_process and (p.plane[overlap] > 0).any()]]))
         elif process_over:
-            heavy = mask & (process > tint_max + TAC_TOL_PERCENT)
+            heavy = mask & tinted
             if heavy.any():
+                top = _masked_max(process_planes, heavy)
                 findings.append(_spatial("metallic-tint", sev["metallic-tint"],
-                                         f"process tint up to {float(process[heavy].max()):.0f} % over {s.name}: "
+                                         f"process tint up to {top:.0f} % over {s.name}: "
                                          f"above {tint_max:g} % the metal stops showing", heavy, dpi, page,
-                                         [s.name], value=float(process[heavy].max()), limit=tint_max))
-    del process
+                                         [s.name], value=top, limit=tint_max))
 
     # resolution
     if is_pdf:
@@ -410,8 +496,18 @@ def check_page(job: Job, *, rules: RuleSet, library: InkLibrary, press: str, dis
                                     f"the job's {what} ({job.icc_description or 'no description'}) is not the "
                                     f"press profile checked for ({chosen.name}: {chosen.description})", page))
 
-    findings.extend(_gamut_findings(job, found, display, rules, dpi, page))
-    return PageResult(page, job, findings, inks_info, tac, [s.name for s in metallic], unknown)
+    findings.extend(_gamut_findings(plates, found, display, rules, dpi, page))
+    return PageResult(page, job, findings, inks_info, [s.name for s in metallic], unknown)
+
+
+def _masked_max(planes: list[np.ndarray], where: np.ndarray) -> float:
+    """Largest Σ coverage × 100 of ``planes`` on the True pixels of ``where`` (≥ one), band by band."""
+    top = -np.inf
+    for r0, r1 in _row_bands(where.shape):
+        rows = where[r0:r1]
+        if rows.any():
+            top = max(top, float(_percent_sum(planes, r0, r1, where.shape)[rows].max()))
+    return top
 
 
 def proof_delta_e(lab_d50, display: str = "sRGB") -> tuple[bool, float]:
@@ -430,9 +526,11 @@ def proof_delta_e(lab_d50, display: str = "sRGB") -> tuple[bool, float]:
     return bool(outside[0]), float(colour.delta_E(lab[0], lab_shown[0], method="CIE 2000"))
 
 
-def _gamut_findings(job, found, display, rules, dpi, page) -> list[Finding]:
+def _gamut_findings(plates, found, display, rules, dpi, page) -> list[Finding]:
     out = []
-    for s in job.spots:
+    for s in plates:
+        if s.is_process:
+            continue
         ink = found[s.name]
         if ink is None or ink.kind == "process":
             continue
@@ -442,6 +540,6 @@ def _gamut_findings(job, found, display, rules, dpi, page) -> list[Finding]:
         severity = rules.severity["display-gamut"] if de > rules["gamut-delta-e-max"] else "info"
         out.append(_spatial("display-gamut", severity,
                             f"{s.name} (L*a*b* {', '.join(f'{v:.0f}' for v in ink.lab_d50)}) is outside the "
-                            f"{display} gamut: the proof shows it ΔE00 {de:.1f} off", s.coverage > 0, dpi,
+                            f"{display} gamut: the proof shows it ΔE00 {de:.1f} off", s.plane > 0, dpi,
                             page, [s.name], value=de, limit=rules["gamut-delta-e-max"]))
     return out

@@ -39,13 +39,13 @@ def _u8(encoded: np.ndarray) -> np.ndarray:
     return (np.clip(encoded, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
-def _views(page: PageResult, *, library, press: str, display: str):
-    """Thumbnail and three metallic views (uint8 RGB), or a note why the proof could not be made."""
+def _views(page: PageResult, job, *, library, press: str, display: str):
+    """Thumbnail and three metallic views (uint8 RGB) of ``job`` (the page's ``proof_job``), or a
+    note why the proof could not be made."""
     from inkproof import render, tracking
     from inkproof.gloss.environment import load_environment
     from inkproof.job import Job
 
-    job = page.job
     if page.unknown_inks:  # the proof refuses unknown inks; show the rest and say so
         keep = tuple(s for s in job.separations if s.name not in page.unknown_inks)
         job = Job(keep, job.dpi, job.source, job.icc_profile, job.icc_description, job.notes)
@@ -125,10 +125,11 @@ def render_html(report: dict, pages: list[PageResult], *, library, press: str, d
     refs = iter(report["findings"])
     table_rows = []
     for page in pages:
-        h, w = page.job.shape
+        proof_job = page.proof_job()
+        h, w = proof_job.shape
         parts.append(f"<h2>Page {page.page}</h2>")
         try:
-            thumb, views, note, z = _views(page, library=library, press=press, display=display)
+            thumb, views, note, z = _views(page, proof_job, library=library, press=press, display=display)
         except InkproofError as exc:  # e.g. --press intent without an intent: findings still shown
             thumb, views, note, z = None, [], f"no proof could be made: {exc}", 0.0
         if note:
@@ -141,7 +142,7 @@ def render_html(report: dict, pages: list[PageResult], *, library, press: str, d
             parts.append(f"<figure><img alt='metallic view eye x {x:+.0f} mm' src='{_png_uri(img)}'>"
                          f"<figcaption>studio, eye ({x:+.0f}, 0, {z:.0f}) mm</figcaption></figure>")
         parts.append("</div><h3>Separations</h3><div class='row small'>")
-        for sep in page.job.separations:
+        for sep in proof_job.separations:
             parts.append(f"<figure><img alt='separation {e(sep.name)}' src='{_png_uri(_separation(sep.coverage))}'>"
                          f"<figcaption>{e(sep.name)}</figcaption></figure>")
         base = _grey(thumb)
