@@ -293,11 +293,11 @@ def test_a_100000_pixel_image_is_measured_without_decoding_it(tmp_path):
 
 
 #: Peak RSS bound of ``inkproof preflight`` on the Letter page below at the default rules' 600 dpi
-#: (5100 × 6600 px, CMYK + Gold). Its five float32 plates alone are 673 MB and Python with numpy,
-#: scipy and OpenCV ~140 MB; the checks' own working set was 1.1 GB (peak 1.95 GB) and is now
-#: ~0.6 GB (peak 1.40 GB measured): page masks kept only for findings the HTML report draws, no
-#: H×W×4 process stack, label masks by lookup table, the distance transform cropped.
-PREFLIGHT_LETTER_PEAK_MB = 1600
+#: (5100 × 6600 px, CMYK + Gold). Python with numpy, scipy and OpenCV is ~155 MB; the five plates
+#: are held as their uint8 samples (168 MB; as float32 they were 673 MB), TAC and process sums go
+#: in row bands, and the metallic checks work on the metal's bounding box: 0.46 GB measured (it was
+#: 2.29 GB, then 1.40 GB with the page masks of info findings dropped), bound with ~50 % margin.
+PREFLIGHT_LETTER_PEAK_MB = 700
 
 
 def test_preflight_of_a_letter_page_stays_under_its_memory_bound(tmp_path):

@@ -322,3 +322,67 @@ def test_sharp_placed_images_give_no_resolution_finding(tmp_path):
     pdf = _pdf_with_images(tmp_path / "sharp.pdf", [(900, (72, 72, 144, 144))])
     result = preflight_file(pdf, dpi=72)
     assert not [f for p in result.pages for f in p.findings if f.id == "resolution" and f.severity != "info"]
+
+
+def _samples_page() -> "PdfPageSamples":
+    """A PDF page's 8-bit plates with something for every check: solid Gold with a hairline and
+    specks, Gold under heavy process ink (TAC over the limit, tint over metal, overprint), a
+    duplicate and an unknown spot, and a field of every sample value 0…255 (each threshold's edge)."""
+    from inkproof.io.pdf import PdfPageSamples
+
+    rng = np.random.default_rng(15)
+    n = mm(SIZE_MM)
+    levels = rng.integers(0, 256, (mm(8), n), dtype=np.uint8)  # rows 30–38 mm: every value, at random
+    planes = {name: np.zeros((n, n), np.uint8) for name in ("Gold", "Gold 2", "Cyan", "Magenta", "Yellow",
+                                                            "Black", "PANTONE 999 X")}
+    planes["Gold"][mm(5):mm(20), mm(5):mm(20)] = 255
+    planes["Gold"][mm(22):mm(22) + 1, mm(5):mm(35)] = 255  # a one-pixel hairline
+    planes["Gold"][mm(25):mm(25) + 2, mm(5):mm(35):40] = 200  # 2 × 2 px specks
+    planes["Gold 2"][mm(26):mm(28), mm(30):mm(35)] = 255
+    planes["PANTONE 999 X"][mm(1):mm(3), mm(30):mm(38)] = 128
+    for i, name in enumerate(("Cyan", "Magenta", "Yellow", "Black")):
+        planes[name][mm(10):mm(18), mm(10):mm(18)] = 230 - 20 * i
+        planes[name][mm(30):mm(38)] = np.roll(levels, 37 * i, axis=1)
+    planes["Gold"][mm(30):mm(38)] = levels
+    names = ("Gold", "Cyan", "Magenta", "Yellow", "Black", "Gold 2", "PANTONE 999 X")  # metal down first
+    return PdfPageSamples(names, tuple(planes[k] for k in names), (DPI, DPI), Path("in-memory.pdf"))
+
+
+@pytest.mark.parametrize("policy", ["allow", "forbid"])
+def test_checks_on_a_pdf_pages_8_bit_samples_find_what_they_find_on_its_float_job(policy, library):
+    # preflight checks PDF pages as read_pdf_samples gives them (uint8, a quarter of the memory);
+    # every finding, mask, ink statistic and the TAC map must be those of the float32 Job read_pdf
+    # gives. Tolerance: mean coverage is summed exactly from the samples' histogram, float32 on the
+    # Job: equal to 1e-4 % (it is rounded to 1e-3 % in the report).
+    samples = _samples_page()
+    rules = _with_policy(policy)
+    a = check_page(samples, rules=rules, library=library, press="FOGRA39", is_pdf=True)
+    b = check_page(samples.job(), rules=rules, library=library, press="FOGRA39", is_pdf=True)
+    ids = {f.id for f in a.findings if f.severity != "info"}
+    assert {"tac", "metallic-thin", "metallic-speck", "unknown-spot", "duplicate-spot"} <= ids
+    assert ("metallic-overprint" if policy == "forbid" else "metallic-tint") in ids
+    assert len(a.findings) == len(b.findings)
+    for fa, fb in zip(a.findings, b.findings):
+        ja, jb = fa.to_json(), fb.to_json()
+        if fa.id == "separations":
+            assert ja.pop("value") == pytest.approx(jb.pop("value"), abs=1e-4)
+            assert ja.pop("message") == jb.pop("message")
+        assert ja == jb
+        assert (fa.mask is None) == (fb.mask is None)
+        if fa.mask is not None:
+            assert np.array_equal(fa.mask, fb.mask), fa.id
+    for ia, ib in zip(a.inks, b.inks, strict=True):
+        assert ia.pop("coverage_percent") == pytest.approx(ib.pop("coverage_percent"), abs=1e-4)
+        assert ia == ib
+    assert np.array_equal(a.tac_percent, b.tac_percent)
+    assert a.tac_percent.dtype == np.float32 and a.tac_percent.shape == samples.shape
+
+
+def test_specks_are_counted_past_what_16_bit_labels_hold():
+    from inkproof.preflight.checks import speck_mask
+
+    mask = np.zeros((602, 602), bool)
+    mask[1::2, 1::2] = True  # 301² = 90 601 single pixels, none touching (8-connected)
+    specks, n = speck_mask(mask, 2.0)
+    assert n == 301 * 301
+    assert np.array_equal(specks, mask)

@@ -274,17 +274,31 @@ def thin_mask(mask: np.ndarray, min_width_px: float) -> np.ndarray:
     residue is thin features plus the rounded-off corners of wide shapes. Residue components with
     a pixel farther than ``CORNER_REACH`` · r + 1 px from the opened shape are thin features;
     the rest are corners. Accurate to about one pixel of width at the check resolution.
+
+    Measured on the bounding box of ``mask`` grown by the disc (exact: the opening, its residue and
+    their distances reach no farther), so its temporaries scale with the inked area, not the page.
     """
     radius = min_width_px / 2.0
-    if radius < MIN_DISC_RADIUS_PX or not mask.any():
+    box = _bbox(mask, int(np.ceil(radius)) + 2) if radius >= MIN_DISC_RADIUS_PX else None
+    if box is None:
         return np.zeros_like(mask, bool)
-    opened = ndimage.binary_opening(mask, structure=disc(radius))
-    residue = mask & ~opened
+    crop = mask[box]
+    opened = ndimage.binary_opening(crop, structure=disc(radius))
+    residue = crop & ~opened
     if not residue.any():
-        return residue
+        return np.zeros_like(mask, bool)
     far = residue & ~_near(opened, residue, CORNER_REACH * radius + 1.0)
-    labels, _ = ndimage.label(residue, structure=_EIGHT)
-    return _label_mask(labels, np.unique(labels[far]))
+    labels, _ = _label(residue)
+    return _on_page(_label_mask(labels, np.unique(labels[far])), box, mask.shape)
+
+
+def _bbox(mask: np.ndarray, margin: int) -> tuple[slice, slice] | None:
+    """The bounding box of the True pixels of ``mask`` grown by ``margin`` (clipped to the page), or None."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return None
+    return (slice(max(0, rows[0] - margin), min(mask.shape[0], rows[-1] + 1 + margin)),
+            slice(max(0, cols[0] - margin), min(mask.shape[1], cols[-1] + 1 + margin)))
 
 
 def _near(shape: np.ndarray, where: np.ndarray, reach: float) -> np.ndarray:
@@ -296,29 +310,34 @@ def _near(shape: np.ndarray, where: np.ndarray, reach: float) -> np.ndarray:
     distance transform (float64 plus its feature indices, ~16 bytes a pixel) off the whole page.
     """
     near = np.zeros(shape.shape, bool)
-    rows, cols = np.flatnonzero(where.any(axis=1)), np.flatnonzero(where.any(axis=0))
-    if rows.size == 0:
-        return near
-    m = int(np.ceil(reach)) + 1
-    r0, r1 = max(0, rows[0] - m), min(shape.shape[0], rows[-1] + 1 + m)
-    c0, c1 = max(0, cols[0] - m), min(shape.shape[1], cols[-1] + 1 + m)
-    crop = shape[r0:r1, c0:c1]
-    if crop.any():
-        near[r0:r1, c0:c1] = ndimage.distance_transform_edt(~crop) <= reach
+    box = _bbox(where, int(np.ceil(reach)) + 1)
+    if box is not None and shape[box].any():
+        near[box] = ndimage.distance_transform_edt(~shape[box]) <= reach
     return near
 
 
+def _label(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """8-connected component labels of ``mask`` and their number: uint16 while there are fewer than
+    65 536 components (half the memory of scipy's int32), int32 beyond."""
+    try:
+        return ndimage.label(mask, structure=_EIGHT, output=np.uint16)
+    except RuntimeError:  # "insufficient bit-depth in requested output type"
+        return ndimage.label(mask, structure=_EIGHT)
+
+
 def speck_mask(mask: np.ndarray, min_area_px: float) -> tuple[np.ndarray, int]:
-    """Pixels of the 8-connected components of ``mask`` smaller than ``min_area_px``, and how many."""
-    labels, n = ndimage.label(mask, structure=_EIGHT)
-    if n == 0:
+    """Pixels of the 8-connected components of ``mask`` smaller than ``min_area_px``, and how many
+    (labelled on the bounding box of ``mask``: every component lies inside it)."""
+    box = _bbox(mask, 0)
+    if box is None:
         return np.zeros_like(mask, bool), 0
+    labels, n = _label(mask[box])
     sizes = np.zeros(n + 1, np.int64)  # np.bincount of the whole page would copy the labels as int64
     for r0, r1 in _row_bands(labels.shape):
         sizes += np.bincount(labels[r0:r1].ravel(), minlength=n + 1)
     small = np.flatnonzero(sizes < min_area_px)
     small = small[small > 0]
-    return _label_mask(labels, small), int(small.size)
+    return _on_page(_label_mask(labels, small), box, mask.shape), int(small.size)
 
 
 def _label_mask(labels: np.ndarray, chosen: np.ndarray) -> np.ndarray:
@@ -370,6 +389,7 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
         findings.append(_spatial("separations", "info", f"{s.name} ({kind}): mean coverage {mean:.1f} %, "
                                  f"prints on {share:.1f} % of the page", printed, dpi, page, [s.name],
                                  value=mean))
+        del printed  # page-sized masks live no longer than their finding needs them (here and below)
 
     # spot names
     for name in unknown:
@@ -384,6 +404,7 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
         findings.append(_spatial("duplicate-spot", sev["duplicate-spot"],
                                  f"{', '.join(repr(n) for n in group)} look like one ink and would make "
                                  f"{len(group)} plates; rename them to one name", union, dpi, page, group))
+        del union
 
     # total area coverage
     limit = rules["tac-limit-percent"]
@@ -393,7 +414,6 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
         tac = _percent_sum([s.plane for s in plates], r0, r1, shape)
         tac_max = max(tac_max, float(tac.max()))
         over[r0:r1] = tac > limit + TAC_TOL_PERCENT
-    del tac
     over_area = float(np.count_nonzero(over)) * px_area
     if over_area >= rules["tac-min-area-mm2"] and over_area > 0:
         f = _spatial("tac", sev["tac"], f"total area coverage up to {tac_max:.0f} % (limit {limit:g} %) "
@@ -402,6 +422,7 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
         f = Finding("tac", "info", f"total area coverage at most {tac_max:.0f} % (limit {limit:g} %)",
                     page, [], over_area, None, None, tac_max, limit)
     findings.append(f)
+    del over
 
     # metallic inks
     metal_masks = {s.name: _at_least(s.plane, thr) for s in metallic}
@@ -422,12 +443,14 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
                                          f"{s.name}: lines or text thinner than {min_line:g} mm "
                                          f"({width_px:.1f} px at {min(dpi):g} dpi) will not hold",
                                          thin, dpi, page, [s.name], limit=min_line))
+            del thin
         specks, n = speck_mask(mask, rules["metallic-min-area-mm2"] / px_area)
         if n:
             findings.append(_spatial("metallic-speck", sev["metallic-speck"],
                                      f"{s.name}: {n} isolated area(s) smaller than "
                                      f"{rules['metallic-min-area-mm2']:g} mm²", specks, dpi, page, [s.name],
                                      value=n, limit=rules["metallic-min-area-mm2"]))
+        del specks
     if metallic:
         frac = float(all_metal.mean()) * 100
         fmax = rules["metallic-fraction-max-percent"]
@@ -436,23 +459,25 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
                                  f"(maximum {fmax:g} %)", all_metal, dpi, page, [s.name for s in metallic],
                                  value=frac, limit=fmax))
 
-    # ink stacking: process over / under metallic (c + m + y + k in row bands, never a page of float32)
+    # ink stacking: process over / under metallic, on the metallic inks' bounding box (grown by 2 px:
+    # the 3 × 3 opening there is the page's), c + m + y + k summed in row bands
     policy = rules["overprint-policy"]
     first_process = next((i for i, s in enumerate(plates) if s.is_process), len(plates))
     tint_max = rules["metallic-overprint-max-percent"]
-    process_planes = [plane[n] for n in PROCESS_INKS if n in plane]
-    if metal_masks:
-        inked = np.zeros(shape, bool)  # process > overlap-threshold-percent
-        tinted = np.zeros(shape, bool)  # process > metallic-overprint-max-percent (+ tolerance)
-        for r0, r1 in _row_bands(shape):
-            process = _percent_sum(process_planes, r0, r1, shape)
+    box = _bbox(all_metal, 2) if metal_masks else None
+    if box is not None:
+        process_planes = [plane[n][box] for n in PROCESS_INKS if n in plane]
+        box_shape = all_metal[box].shape
+        inked = np.zeros(box_shape, bool)  # process > overlap-threshold-percent
+        tinted = np.zeros(box_shape, bool)  # process > metallic-overprint-max-percent (+ tolerance)
+        for r0, r1 in _row_bands(box_shape):
+            process = _percent_sum(process_planes, r0, r1, box_shape)
             inked[r0:r1] = process > rules["overlap-threshold-percent"]
             tinted[r0:r1] = process > tint_max + TAC_TOL_PERCENT
-        del process
     for i, s in enumerate(plates):
-        if s.name not in metal_masks:
+        if s.name not in metal_masks or box is None:
             continue
-        mask = metal_masks[s.name]
+        mask = metal_masks[s.name][box]
         overlap = ndimage.binary_opening(mask & inked, structure=_FRINGE)
         if not overlap.any():
             continue
@@ -461,18 +486,18 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
         if policy == "forbid" or (policy == "require-knockout" and not process_over):
             rule = ("forbids process ink with metallic" if policy == "forbid"
                     else "requires the process inks to be knocked out under the metallic")
+            under = [p.name for p in plates if p.is_process and (p.plane[box][overlap] > 0).any()]
             findings.append(_spatial("metallic-overprint", sev["metallic-overprint"],
                                      f"process ink printed {where} {s.name}: overprint-policy = {policy} {rule}",
-                                     overlap, dpi, page, [s.name, *[p.name for p in plates if
-                                                                    p.is_process and (p.plane[overlap] > 0).any()]]))
+                                     _on_page(overlap, box, shape), dpi, page, [s.name, *under]))
         elif process_over:
             heavy = mask & tinted
             if heavy.any():
                 top = _masked_max(process_planes, heavy)
                 findings.append(_spatial("metallic-tint", sev["metallic-tint"],
                                          f"process tint up to {top:.0f} % over {s.name}: "
-                                         f"above {tint_max:g} % the metal stops showing", heavy, dpi, page,
-                                         [s.name], value=top, limit=tint_max))
+                                         f"above {tint_max:g} % the metal stops showing",
+                                         _on_page(heavy, box, shape), dpi, page, [s.name], value=top, limit=tint_max))
 
     # resolution
     if is_pdf:
@@ -498,6 +523,13 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
 
     findings.extend(_gamut_findings(plates, found, display, rules, dpi, page))
     return PageResult(page, job, findings, inks_info, [s.name for s in metallic], unknown)
+
+
+def _on_page(crop: np.ndarray, box: tuple[slice, slice], shape: tuple[int, int]) -> np.ndarray:
+    """A mask of ``box`` (as ``_bbox`` gives it) placed on a page of ``shape``."""
+    out = np.zeros(shape, bool)
+    out[box] = crop
+    return out
 
 
 def _masked_max(planes: list[np.ndarray], where: np.ndarray) -> float:
