@@ -305,19 +305,21 @@ def test_preflight_of_a_letter_page_stays_under_its_memory_bound(tmp_path):
     b.page("/CS0 cs 1 scn 72 72 300 200 re f 0 0 0 1 k BT /F1 24 Tf 100 600 Td (Hello gold) Tj ET "
            "0.2 0.5 0 0 k 300 300 200 200 re f", colorspaces={"CS0": separation("Gold")}, media=(0, 0, 612, 792))
     path = b.write(tmp_path / "letter.pdf")
+    # The child's own peak: VmHWM, its address space's high-water mark. Not ru_maxrss: exec keeps
+    # the larger of the parent's high-water mark (pytest's, after a whole suite GBs) and its own.
     code = textwrap.dedent(f"""
-        import resource
+        import re
         from inkproof.cli import main
         status = main(["preflight", {str(path)!r}, "--format", "json", "-o", {str(tmp_path / "r.json")!r}])
-        print(status, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-              resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+        with open("/proc/self/status") as f:
+            print(status, re.search(r"VmHWM:\\s+(\\d+) kB", f.read()).group(1))
     """)
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, check=False)
     assert run.returncode == 0, run.stderr
-    status, own_kib, _worker_kib = map(int, run.stdout.split()[-3:])
+    status, own_kib = map(int, run.stdout.split()[-2:])
     assert status in (0, 1, 3)
     report = json.loads((tmp_path / "r.json").read_text())
     assert any(f["message"] == "checked on a raster at 600 dpi" for f in report["findings"])
     assert own_kib / 1024 <= PREFLIGHT_LETTER_PEAK_MB, f"preflight peak RSS {own_kib / 1024:.0f} MB"
-    # (the MuPDF worker's ru_maxrss, worker_kib, counts the parent's pages it was forked with: not
-    # its own use, which RLIMIT_AS bounds — test_nested_xobject_bomb_stops_at_the_memory_limit)
+    # (the MuPDF worker is not counted: its own use is bounded by RLIMIT_AS —
+    # test_nested_xobject_bomb_stops_at_the_memory_limit)
