@@ -43,6 +43,22 @@ def test_bloom_spreads_the_excess_into_a_halo_that_falls_off_with_distance():
     assert y[120, 160] >= 1.0
 
 
+def test_a_light_far_above_white_spreads_no_more_than_the_capped_excess():
+    """A recovered window can be 50x display white: only BLOOM_MAX_EXCESS of each pixel's excess is
+    spread, so its halo is the halo of a highlight just that far above white (it must not veil the
+    print), and the rest stays in the core for the clamp."""
+    y_row = display_luminance_row()
+    halos = []
+    for gain in (50.0, 1.0 + bloommod.BLOOM_MAX_EXCESS + 0.5):
+        rgb = np.full((240, 320, 3), 0.2, np.float32)
+        colour = np.float32([1.0, 0.8, 0.4])
+        rgb[110:130, 150:170] = colour * (gain / float(colour @ y_row))
+        out = bloom(rgb, strength=0.5, pixel_mm=PIXEL_MM)
+        halos.append((out @ y_row)[120, 190:300] - 0.2)
+        assert (out @ y_row)[120, 160] >= gain - 0.5 * bloommod.BLOOM_MAX_EXCESS - 1e-3
+    np.testing.assert_allclose(halos[0], halos[1], rtol=1e-4, atol=1e-6)
+
+
 def test_excess_keeps_chromaticity_and_leaves_white_exactly():
     rgb = np.array([[1.9, 1.5, 0.9], [0.5, 0.4, 0.2]], np.float32)
     e = excess_over_white(rgb)

@@ -9,13 +9,17 @@ its model. A small subset of the benchmark's cells on a 32² studio cube keeps t
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 pytest.importorskip("mitsuba")
 
 from inkproof.gloss import mitsuba_reference, reference, shading  # noqa: E402
-from inkproof.gloss.environment import environment_from_cube, environment_from_preset  # noqa: E402
+from inkproof.gloss.environment import environment_from_cube, load_environment  # noqa: E402
+
+STUDIO_FILE = Path(__file__).resolve().parent.parent / "profiles" / "environments" / "studio_small_03_1k.hdr"
 
 GOLD_F0 = np.float32(reference.SCENE_INKS["gold"][1])
 Y = np.array([0.2126, 0.7152, 0.0722])
@@ -30,7 +34,9 @@ def view(theta_deg: float, azimuth_sign: float = 1.0) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def studio():
-    env = environment_from_preset("studio", face_size=32)
+    # the studio map as its file holds it (the preset turns it, docs/model.md §6.2): the cells below
+    # are where the shading failed in this orientation; the turned presets are the benchmark's
+    env = load_environment(str(STUDIO_FILE), face_size=32)
     return env, mitsuba_reference.MitsubaPatch(env.levels[0])
 
 

@@ -13,6 +13,10 @@ filter" / mip-chain bloom). Here, on unbounded display-linear RGB before ``clamp
    widths of 0.1°, 0.4° and 1.6° of visual angle at the reference viewing distance
    ``BLOOM_DISTANCE_MM`` (500 mm, the default eye), i.e. 0.87, 3.5 and 14 mm on the screen — a
    three-term stand-in for the glare PSF's core, halo and long tail (weights 0.5, 0.3, 0.2);
+   The excess that is spread is capped per pixel at ``BLOOM_MAX_EXCESS`` (Y of e scaled down to at
+   most that much display white, the rest left for the clamp): a recovered window or lamp can be
+   50× display white, and spreading all of it veils the whole print — glare tells "brighter than
+   white", it must not hide the job;
 4. out = rgb − s·e + s·g, s = the strength (``--bloom``, 0…1, default ``BLOOM_DEFAULT``): the share
    of the excess that is scattered instead of clipped.
 
@@ -37,6 +41,9 @@ BLOOM_SIGMA_MM = tuple(float(BLOOM_DISTANCE_MM * np.tan(np.radians(s))) for s in
 BLOOM_WEIGHTS = (0.5, 0.3, 0.2)
 #: Default strength: half of the light above white is scattered, half stays to be clamped.
 BLOOM_DEFAULT = 0.5
+#: Most luminance (display white = 1) of one pixel's excess that is spread; above it the excess
+#: stays in place for the clamp (step 2 of the module docstring).
+BLOOM_MAX_EXCESS = 1.0
 #: Smallest σ (px) a blur runs at before its picture is downsampled by two.
 MIN_SIGMA_PX = 2.0
 
@@ -93,6 +100,8 @@ def bloom(rgb_linear: np.ndarray, *, strength: float = BLOOM_DEFAULT, pixel_mm: 
     if s == 0.0:
         return rgb
     excess = excess_over_white(rgb, display)
+    y_excess = excess @ display_luminance_row(display)
+    excess *= np.minimum(1.0, BLOOM_MAX_EXCESS / np.maximum(y_excess, 1e-30)).astype(np.float32)[..., None]
     total = excess.reshape(-1, 3).sum(axis=0, dtype=np.float64)
     if not total.any():
         return rgb
