@@ -269,6 +269,7 @@ def main(argv=None) -> int:
         "frames": page.get("frames"),
         "frames_posted": page.get("frames_posted"),
         "frames_answered": page.get("frames_answered"),
+        "eye_age_ms": round(page["eye_age_ms"], 1) if page.get("eye_age_ms") is not None else None,
         "camera": page.get("camera"),
         "environment": page.get("environment"),
         "page_fps_unlocked": round(unlocked["fps"], 1) if unlocked and unlocked.get("fps") else None,
@@ -289,7 +290,8 @@ def main(argv=None) -> int:
           f"opened as {summary.get('capture', '?')}")
     print(f"  page: {summary['page_fps']} fps (target {TARGET_FPS:g}), render() CPU ms p50 "
           f"{summary['render_ms_p50']}, p95 {summary['render_ms_p95']}, camera {summary['camera']}, "
-          f"frames posted/answered {summary['frames_posted']}/{summary['frames_answered']}")
+          f"frames posted/answered {summary['frames_posted']}/{summary['frames_answered']}, "
+          f"eye age {summary['eye_age_ms']} ms (capture to display)")
     if summary["page_fps_unlocked"] is not None:
         print(f"  page without the 60 Hz frame clock (--disable-frame-rate-limit): {summary['page_fps_unlocked']} fps")
     if summary["pass_ms"]:

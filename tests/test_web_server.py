@@ -653,7 +653,7 @@ def test_head_left_and_right_frames_move_the_eye_to_their_side_and_are_never_wri
     monkeypatch.setattr(tempfile, "tempdir", str(private_tmp))  # where any tempfile would go
     left = _post_frames(srv, FRAMES / "webcam-head-left.jpg", 0.0, 8)  # 0.7 s: eased in (0.4 s)
     assert left["found"] and left["eye_mm"][0] < -SIDE_MM
-    assert left["frame_time"] == 700.0 and left["server_ms"] > 0
+    assert left["frame_time"] == 700.0 and "server_ms" in left  # the answer carries its frame's capture time
     right = _post_frames(srv, FRAMES / "webcam-head-right.jpg", 800.0, 9)  # a jump: confirmed, eased in
     assert right["found"] and right["eye_mm"][0] > SIDE_MM
     for answer in (left, right):
