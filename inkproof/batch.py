@@ -51,7 +51,7 @@ from pathlib import Path
 
 from inkproof import __version__
 from inkproof.cli import ExitStatus
-from inkproof.errors import InkproofError, InputError, OutputError
+from inkproof.errors import InkproofError, InputError, OutputError, one_line
 
 JOB_SUFFIXES = (".tif", ".tiff", ".pdf")
 SUMMARY_FIELDS = ("file", "page", "status", "error", "inks", "time_s", "output", "bytes", "sha256")
@@ -125,10 +125,6 @@ def _output_name(path: Path, page: int | None, n_pages: int, suffix: str) -> str
     return f"{path.stem}{'' if page is None or n_pages == 1 else f'-p{page}'}{suffix}"
 
 
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def _error_text(path: str, e: BaseException) -> str:
     """The one-line reason of a file's error row. An InkproofError says it (naming the file); any
     other exception is a bug in a stage, reported as such with its type, never a traceback."""
@@ -138,7 +134,7 @@ def _error_text(path: str, e: BaseException) -> str:
         text = "out of memory (the job is too large for this machine at this resolution)"
     else:
         text = f"unexpected {type(e).__name__}: {e} (a bug in inkproof: please report it)"
-    text = _one_line(text)
+    text = one_line(text)
     return text if path in text else f"{path}: {text}"
 
 
@@ -161,21 +157,23 @@ def _check_decodes(path: Path) -> None:
 
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise ValueError(_one_line(oiio.geterror()) or "cannot open it")
+        raise ValueError(one_line(oiio.geterror()) or "cannot open it")
     try:
         spec = inp.spec()
         for y in range(spec.y, spec.y + spec.height, VERIFY_BAND_ROWS):
             band = inp.read_scanlines(0, 0, y, min(y + VERIFY_BAND_ROWS, spec.y + spec.height), 0, 0, spec.nchannels)
             if band is None or inp.has_error:
-                raise ValueError(_one_line(inp.geterror()) or "cannot decode it")
+                raise ValueError(one_line(inp.geterror()) or "cannot decode it")
     finally:
         inp.close()
 
 
-def verify_output(path: Path, key: str, *, name: Path | None = None) -> tuple[int, str]:
+def verify_output(path: Path, key: str, *, name: Path | None = None, written: bool = False) -> tuple[int, str]:
     """Read a written proof back: not empty, its image data complete (a truncated or zero-filled
     file is not — a full disk that the encoder did not report), and it records ``key``. Returns
-    its size in bytes and SHA-256; raises OutputError naming ``name`` (default ``path``)."""
+    its size in bytes and SHA-256; raises OutputError naming ``name`` (default ``path``).
+    ``written``: ``output.atomic_write`` has just put the file there, and it already walked a PNG
+    with ``incomplete_reason`` (a TIFF is still decoded here, which is stricter than its check)."""
     from inkproof.output import incomplete_reason, read_settings
 
     name = name or path
@@ -185,18 +183,18 @@ def verify_output(path: Path, key: str, *, name: Path | None = None) -> tuple[in
     try:
         with open(path, "rb") as f:
             png = f.read(8) == PNG_SIGNATURE
-        if png:
+        if png and not written:
             problem = incomplete_reason(path, ".png")
             if problem:
                 raise ValueError(problem)
-        else:
+        elif not png:
             _check_decodes(path)
     except (ValueError, struct.error) as e:
-        raise OutputError(f"the written proof is damaged ({_one_line(e)}; disk full?)", name) from None
+        raise OutputError(f"the written proof is damaged ({one_line(e)}; disk full?)", name) from None
     try:
         recorded = read_settings(path).get("batch_key")
     except (InkproofError, OSError, ValueError) as e:
-        raise OutputError(f"the written proof has no readable settings ({_one_line(e)})", name) from None
+        raise OutputError(f"the written proof has no readable settings ({one_line(e)})", name) from None
     if recorded != key:
         raise OutputError("the written proof does not record this batch's key", name)
     return size, file_sha256(path)
@@ -260,7 +258,7 @@ def proof_file(path: str, out_dir: str, staging: str, opts: dict, suffix: str, f
                                                "batch_key": key, "page": page})
             if fault is not None:
                 fault(p)
-            size, digest = verify_output(staged, key, name=target)
+            size, digest = verify_output(staged, key, name=target, written=True)
             os.replace(staged, target)
             rows.append(asdict(Row(path, page, "ok", inks=list(proof.names), time_s=round(time.perf_counter() - t1, 3),
                                    output=str(target), bytes=size, sha256=digest)))

@@ -20,7 +20,7 @@ from enum import IntEnum
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from inkproof.errors import InkproofError, InputError, Terminated
+from inkproof.errors import InkproofError, InputError, Terminated, one_line
 
 
 class ExitStatus(IntEnum):
@@ -310,7 +310,7 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
         if args.traceback or (os.environ if env is None else env).get("INKPROOF_TRACEBACK"):
             raise
         _print_error(f"internal error while running {args.command} on {_subject(args)} "
-                     f"({type(e).__name__}: {_one_line(str(e))}); this is a bug in inkproof, please report "
+                     f"({type(e).__name__}: {one_line(str(e), limit=300)}); this is a bug in inkproof, please report "
                      "it with the traceback from --traceback or INKPROOF_TRACEBACK=1", stderr)
         return ExitStatus.INTERNAL
     return ExitStatus.BAD_INPUT
@@ -322,11 +322,6 @@ def _subject(args: argparse.Namespace) -> str:
         return str(args.job)
     inputs = getattr(args, "inputs", None) or []
     return ", ".join(map(str, inputs[:3])) + (f" (+{len(inputs) - 3} more)" if len(inputs) > 3 else "") or "."
-
-
-def _one_line(text: str, limit: int = 300) -> str:
-    text = " ".join(text.split())
-    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 def _terminate(signum, frame):

@@ -50,3 +50,10 @@ class WriteError(OutputError):
 class Terminated(BaseException):
     """SIGTERM, raised in the main thread by the CLI's handler so that ``finally`` blocks (temporary
     files) run as for Ctrl-C's ``KeyboardInterrupt``; exit status 143 (128 + SIGTERM)."""
+
+
+def one_line(text, *, limit: int | None = None) -> str:
+    """``text`` (any object, str()-ed) with its whitespace and line breaks folded into single spaces,
+    cut to ``limit`` characters with an ellipsis when given: the form of every one-line error."""
+    text = " ".join(str(text).split())
+    return text if limit is None or len(text) <= limit else text[: limit - 1] + "…"

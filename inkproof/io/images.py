@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from inkproof.errors import DeviceError, InputError
+from inkproof.errors import DeviceError, InputError, one_line
 
 #: Largest image read, in pixels (width × height of the data window): 4096 × 4096 = 16.7 Mpx, e.g. a
 #: 5792 × 2896 equirect map — far more than a cube face needs (the map is box-filtered to 4n × 2n
@@ -34,7 +34,7 @@ def _oiio():
 
 
 def _one_line(text: str) -> str:
-    return " ".join(str(text).split()) or "unknown error"
+    return one_line(text) or "unknown error"
 
 
 def read_image_float(path: str | Path, *, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
