@@ -481,12 +481,15 @@ class _HeaderJob:
 
 @lru_cache(maxsize=1)
 def _lab_to_xyz_white() -> np.ndarray:
-    """The white colour-science's Lab_to_XYZ uses for ``icc.XY_D50_ICC`` (float64, as it computes it;
-    read-only, computed once: every band asks)."""
-    import colour
+    """The white colour-science's Lab_to_XYZ uses for ``icc.XY_D50_ICC``: xy → xyY with Y = 1 →
+    XYZ = (x·(1/y), 1, (1 − (x + y))·(1/y)) (CIE 15:2004 §7.3), float64 as colour-science computes it (a test
+    pins equality with ``colour.xyY_to_XYZ(colour.xy_to_xyY(...))``); read-only, computed once: every
+    band asks. Written out so that the proof path does not import colour-science."""
     from inkproof.color import icc
 
-    white = np.asarray(colour.xyY_to_XYZ(colour.xy_to_xyY(icc.XY_D50_ICC)), np.float64)
+    x, y = (float(v) for v in icc.XY_D50_ICC)
+    y_inv = 1.0 / y
+    white = np.array([x * y_inv, 1.0, (1.0 - (x + y)) * y_inv], np.float64)
     white.flags.writeable = False
     return white
 

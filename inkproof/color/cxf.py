@@ -61,15 +61,22 @@ import numpy as np
 
 from inkproof.errors import InputError
 
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore")  # colour-science warns that matplotlib is absent; we plot nothing
-    import colour
-
 #: CxF3 core namespace (ISO 17972-1).
 CXF3_NS = "http://colorexchangeformat.com/CxF3-core"
 _NS = {"cc": CXF3_NS}
-#: CIE D50 chromaticity, CIE 1931 2° observer (CIE 15:2004 Table T.3, via colour-science).
-XY_D50_CIE = np.asarray(colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D50"], np.float64)
+#: CIE D50 chromaticity, CIE 1931 2° observer (CIE 15:2004 Table T.3; equal to colour-science's
+#: ``CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D50"]``, a test pins it).
+XY_D50_CIE = np.array([0.34570, 0.35850], np.float64)
+
+
+@lru_cache(maxsize=1)
+def _colour():
+    """colour-science, imported on first use: only inks defined by a spectrum or a CxF file need it,
+    and its top level costs seconds at start-up (it imports scipy, and matplotlib when installed)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # colour-science warns that matplotlib is absent; we plot nothing
+        import colour
+    return colour
 _CMFS_NAME = "CIE 1931 2 Degree Standard Observer"
 #: A spectrum must cover the visible core for CIELAB to mean anything; ASTM E308 extends the ends
 #: by their last values (its §7.3), which is harmless outside 400–700 nm but not across it.
@@ -103,7 +110,7 @@ class Reflectance:
 
     def to_sd(self, name: str = "") -> "colour.SpectralDistribution":
         """The spectrum as a colour-science ``SpectralDistribution``."""
-        return colour.SpectralDistribution(dict(zip(self.wavelengths, self.values)), name=name)
+        return _colour().SpectralDistribution(dict(zip(self.wavelengths, self.values)), name=name)
 
 
 def check_reflectance(start_nm, step_nm, values, *, value_range=(0.0, 1.0)) -> Reflectance:
@@ -139,6 +146,7 @@ def check_reflectance(start_nm, step_nm, values, *, value_range=(0.0, 1.0)) -> R
 
 @lru_cache(maxsize=1)
 def _weighting_inputs():
+    colour = _colour()
     return colour.MSDS_CMFS[_CMFS_NAME], colour.SDS_ILLUMINANTS["D50"]
 
 
@@ -158,6 +166,7 @@ def reflectance_to_xyz_d50(reflectance: Reflectance) -> np.ndarray:
     [0.964, 1.0, 0.825]
     """
     cmfs, illuminant = _weighting_inputs()
+    colour = _colour()
     with warnings.catch_warnings():
         # colour-science reports (ColourRuntimeWarning) that it aligns the illuminant to the CMFs'
         # shape and trims/extends the spectrum to the weighting tables' range: that *is* the
@@ -183,7 +192,7 @@ def reflectance_to_lab_d50(reflectance: Reflectance) -> tuple[float, float, floa
     >>> [round(v, 1) + 0.0 for v in reflectance_to_lab_d50(white)]
     [100.0, 0.0, 0.0]
     """
-    lab = colour.XYZ_to_Lab(reflectance_to_xyz_d50(reflectance), XY_D50_CIE)
+    lab = _colour().XYZ_to_Lab(reflectance_to_xyz_d50(reflectance), XY_D50_CIE)
     return tuple(float(v) for v in lab)
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import warnings
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from pathlib import Path
@@ -24,10 +23,6 @@ from PIL import Image, ImageCms
 from inkproof.errors import ProfileError
 from inkproof.resources import profiles_dir
 
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore")  # colour-science warns that matplotlib is absent; we plot nothing
-    import colour
-
 Intent = Literal["absolute", "relative"]
 _INTENTS = {
     "absolute": ImageCms.Intent.ABSOLUTE_COLORIMETRIC,
@@ -36,7 +31,10 @@ _INTENTS = {
 
 #: ICC PCS illuminant D50 as XYZ (ICC.1:2010 §7.2.16: 0.9642, 1.0, 0.8249).
 XYZ_D50_ICC = np.array([0.9642, 1.0, 0.8249], np.float32)
-XY_D50_ICC = colour.XYZ_to_xy(XYZ_D50_ICC.astype(np.float64))
+#: Its chromaticity x = X/(X+Y+Z), y = Y/(X+Y+Z) (CIE 15:2004 §7.3), float64; equal to
+#: ``colour.XYZ_to_xy`` of the same white (a test pins it), computed here so that the proof path does
+#: not import colour-science, whose top level pulls in scipy (and matplotlib when installed).
+XY_D50_ICC = XYZ_D50_ICC.astype(np.float64)[:2] / XYZ_D50_ICC.astype(np.float64).sum()
 
 PRESS_PROFILES = {"FOGRA39": "press/FOGRA39.icc", "FOGRA29": "press/FOGRA29.icc"}
 #: Shipped display profiles (compact ICC v4, CC0); any RGB matrix/TRC profile path works too.
