@@ -293,3 +293,41 @@ def profile_description(data: bytes) -> str | None:
 def littlecms_version() -> str:
     """Version of the LittleCMS library Pillow was built with."""
     return str(getattr(ImageCms.core, "littlecms_version", "unknown"))
+
+
+#: RGB → press CMYK as a prepress RIP or Photoshop's "Convert to Profile" does by default: relative
+#: colorimetric with black-point compensation (Adobe's "Europe Prepress 3" / "North America Prepress 2"
+#: colour settings: Intent Relative Colorimetric, Use Black Point Compensation).
+RGB_TO_PRESS_INTENT = "relative colorimetric + black-point compensation"
+
+
+@lru_cache(maxsize=8)
+def _rgb_to_cmyk_transform(source: bytes | None, press: Profile):
+    src = ImageCms.createProfile("sRGB") if source is None else ImageCms.ImageCmsProfile(io.BytesIO(source))
+    return ImageCms.buildTransform(src, press.cms, "RGB", "CMYK",
+                                   renderingIntent=ImageCms.Intent.RELATIVE_COLORIMETRIC,
+                                   flags=ImageCms.Flags.BLACKPOINTCOMPENSATION)
+
+
+def profile_space(data: bytes) -> str | None:
+    """The colour space of an ICC profile given as bytes (``"RGB"``, ``"CMYK"``, ``"GRAY"`` …), or None
+    when LittleCMS cannot read it."""
+    try:
+        return ImageCms.ImageCmsProfile(io.BytesIO(data)).profile.xcolor_space.strip()
+    except (OSError, ImageCms.PyCMSError, ValueError, AttributeError):
+        return None
+
+
+def rgb_to_press_cmyk(rgb_encoded: np.ndarray, press: Profile, *, source_profile: bytes | None = None) -> np.ndarray:
+    """Encoded RGB (H×W×3 float32 in [0, 1], in ``source_profile``'s encoding; None = sRGB, LittleCMS's
+    built-in IEC 61966-2-1 profile) → press CMYK coverage H×W×4 float32 in [0, 1], through LittleCMS at
+    8 bits per channel with ``RGB_TO_PRESS_INTENT``. Raises ProfileError when LittleCMS cannot build
+    the transform (a damaged or non-RGB source profile)."""
+    try:
+        transform = _rgb_to_cmyk_transform(source_profile, press)
+    except (OSError, ImageCms.PyCMSError, ValueError) as e:
+        raise ProfileError(f"LittleCMS cannot convert this RGB profile to {press.name} ({e})") from None
+    codes = np.clip(np.rint(np.asarray(rgb_encoded, np.float32) * 255.0), 0, 255).astype(np.uint8)
+    image = Image.fromarray(np.ascontiguousarray(codes), "RGB")
+    cmyk = np.asarray(ImageCms.applyTransform(image, transform), np.uint8)
+    return (cmyk.astype(np.float32) * np.float32(1.0 / 255.0)).reshape(*codes.shape[:2], 4)

@@ -37,6 +37,15 @@ def _one_line(text: str) -> str:
     return one_line(text) or "unknown error"
 
 
+def _open_input(path: Path):
+    """(OpenImageIO, an open ImageInput of ``path``); InputError naming the file when it cannot open."""
+    oiio = _oiio()
+    image_input = oiio.ImageInput.open(str(path))
+    if image_input is None:
+        raise InputError(f"cannot open image: {_one_line(oiio.geterror())}", path)
+    return oiio, image_input
+
+
 def read_image_float(path: str | Path, *, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
     """Read the first subimage of an image file as float32, values as stored.
 
@@ -59,10 +68,7 @@ def read_image_float(path: str | Path, *, max_pixels: int = MAX_IMAGE_PIXELS) ->
         raise InputError("image file not found", path)
     if not path.is_file():
         raise InputError("not a file (expected an image)", path)
-    oiio = _oiio()
-    image_input = oiio.ImageInput.open(str(path))
-    if image_input is None:
-        raise InputError(f"cannot open image: {_one_line(oiio.geterror())}", path)
+    oiio, image_input = _open_input(path)
     try:
         spec = image_input.spec()
         pixels = spec.width * spec.height * max(spec.depth, 1)
@@ -80,3 +86,25 @@ def read_image_float(path: str | Path, *, max_pixels: int = MAX_IMAGE_PIXELS) ->
     if pixels.size == 0:
         raise InputError("image has no pixels", path)
     return np.ascontiguousarray(pixels.reshape(spec.height, spec.width, spec.nchannels))
+
+
+def image_metadata(path: str | Path) -> dict:
+    """What a job reader needs from an image file's header, read by OpenImageIO: ``dpi`` (x, y) dots
+    per inch from XResolution/YResolution and ResolutionUnit (``cm`` converted; None when the file
+    has no absolute resolution) and ``icc_profile`` (the embedded profile's bytes, or None).
+    Raises :class:`~inkproof.errors.InputError` naming the file when it cannot be opened."""
+    path = Path(path)
+    _, image_input = _open_input(path)
+    try:
+        spec = image_input.spec()
+        icc = spec.getattribute("ICCProfile")
+        x, y = spec.getattribute("XResolution"), spec.getattribute("YResolution")
+        unit = str(spec.getattribute("ResolutionUnit") or "").lower()
+    finally:
+        image_input.close()
+    scale = {"in": 1.0, "inch": 1.0, "cm": 2.54}.get(unit)
+    dpi = None
+    if scale is not None and isinstance(x, (int, float)) and 0 < x <= 100_000:
+        y = y if isinstance(y, (int, float)) and 0 < y <= 100_000 else x
+        dpi = (float(x) * scale, float(y) * scale)
+    return {"dpi": dpi, "icc_profile": None if icc is None else bytes(np.asarray(icc, np.uint8))}

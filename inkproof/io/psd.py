@@ -1,0 +1,252 @@
+"""Photoshop documents (PSD, and PSB, the large-document format) as print jobs, through psd-tools.
+
+What is read is the document's *flattened image* (the "image data" section: every colour channel of
+the composite, then every extra channel: spot and alpha channels; Adobe Photoshop File Formats
+Specification, "Image Data Section"), never the layers: spot channels are document channels, not
+layers, and a RIP prints the flattened image. psd-tools decodes it (raw, RLE/PackBits, ZIP, ZIP
+with prediction); the image resources are split by ``inkproof.io.photoshop`` exactly as for a TIFF
+(tag 34377 holds the same block): channel names 1006/1045, DisplayInfo 1077 → ``Separation.hint``
+(``job.SpotHint``), the ICC profile 1039, the resolution 1005.
+
+Polarity: a PSD stores every channel with dark = ink: 0 = solid, 2^bits − 1 = no ink — the CMYK
+channels too (Pillow's PsdImagePlugin reads CMYK PSDs with raw mode ``"CMYK;I"``, inverted; the
+psd-tools test document ``cmyk-spot.psd`` stores 255 in all four process channels of its white
+page). So coverage = 1 − v / (2^bits − 1) for every channel.
+
+Supported colour modes (header field "Color mode"):
+
+=============  ===============================================================================
+CMYK (4)       Cyan, Magenta, Yellow, Black, then the extra channels: spot channels are inks
+               (named by 1045/1006, hinted by 1077), alpha channels (DisplayInfo kind 0/1) are
+               masks, dropped with a note; unnamed spots take ``--spot-names``
+Multichannel   every channel is an ink plate (Photoshop: "colour channels in the original image
+(7)            become spot colour channels"); a channel named Cyan, Magenta, Yellow or Black is
+               that process plate, every other one a spot named by the file (or ``--spot-names``)
+Grayscale (1)  the grey channel is the Black plate, extra channels as for CMYK
+RGB (3)        handed to ``inkproof.io.rgb`` (to the press through the embedded profile, as a RIP)
+=============  ===============================================================================
+
+Refused with a one-line reason naming the file: Duotone (8; Adobe does not document its ink
+curves: convert it to Multichannel, which keeps each ink as a plate), Bitmap (0), Indexed (2),
+Lab (9), 32-bit float documents, and documents saved without a flattened image ("Maximize PSD and
+PSB File Compatibility" off: resource 1057 says the image data is not the composite).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from inkproof.errors import InputError
+from inkproof.io import photoshop
+from inkproof.io import tiff as tiffio
+from inkproof.job import PROCESS_INKS, Job, Separation
+
+__all__ = ["looks_like_psd", "read_psd"]
+
+_SIGNATURE = b"8BPS"
+_HEADER = struct.Struct(">4sH6sHIIHH")  # signature, version, reserved, channels, height, width, depth, mode
+_MODES = {0: "Bitmap", 1: "Grayscale", 2: "Indexed", 3: "RGB", 4: "CMYK", 7: "Multichannel", 8: "Duotone",
+          9: "Lab"}
+_GRAYSCALE, _RGB, _CMYK, _MULTICHANNEL, _DUOTONE = 1, 3, 4, 7, 8
+_ICC_PROFILE = 1039
+_RESOLUTION_INFO = 1005
+_REFUSED = {
+    _DUOTONE: "is a Duotone document: Adobe does not document how its ink curves are stored; convert it "
+              "to Image > Mode > Multichannel (each ink becomes a plate) and save again",
+    0: "is a Bitmap (1-bit) document; save the plates as TIFF (1-bit plates are descreened) or convert to "
+       "Grayscale",
+    2: "is an Indexed-colour document; convert it to CMYK (or RGB) first",
+    9: "is a Lab document; convert it to CMYK for the press (Image > Mode > CMYK Color) first",
+}
+
+
+def looks_like_psd(head: bytes) -> bool:
+    """True when the first bytes of a file are a PSD/PSB signature (``8BPS``, version 1 or 2)."""
+    return head[:4] == _SIGNATURE and head[4:6] in (b"\0\1", b"\0\2")
+
+
+def _sections(path: Path) -> tuple[tuple, bytes]:
+    """The checked header fields and the raw image-resource block, read without psd-tools (so a
+    damaged header is named, and the resources go through ``inkproof.io.photoshop`` as a TIFF's do)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(_HEADER.size)
+            if len(head) < _HEADER.size:
+                raise InputError(f"truncated Photoshop document ({len(head)} bytes of header)", path)
+            fields = _HEADER.unpack(head)
+            (n_mode,) = struct.unpack(">I", f.read(4) or b"\xff\xff\xff\xff")
+            f.seek(n_mode, 1)
+            raw = f.read(4)
+            if len(raw) < 4:
+                raise InputError("truncated Photoshop document (no image resources section)", path)
+            (n_res,) = struct.unpack(">I", raw)
+            resources = f.read(n_res)
+            if len(resources) < n_res:
+                raise InputError("truncated Photoshop document (image resources cut short)", path)
+    except OSError as e:
+        raise InputError(f"cannot read ({e.strerror})", path) from None
+    signature, version, _, channels, height, width, depth, mode = fields
+    kind = "PSB" if version == 2 else "PSD"
+    if signature != _SIGNATURE or version not in (1, 2):
+        raise InputError(f"not a Photoshop document (signature {signature!r}, version {version})", path)
+    limit = 30_000 if version == 1 else 300_000  # the specification's limits for PSD and PSB
+    if not (1 <= width <= limit and 1 <= height <= limit):
+        raise InputError(f"damaged {kind} header: {width} × {height} px (1 … {limit} px)", path)
+    if not 1 <= channels <= 56:
+        raise InputError(f"damaged {kind} header: {channels} channels (1 … 56)", path)
+    if mode in _REFUSED:
+        raise InputError(_REFUSED[mode], path)
+    if mode not in _MODES:
+        raise InputError(f"damaged {kind} header: colour mode {mode}", path)
+    if depth not in (8, 16):
+        what = "32-bit (floating-point, HDR)" if depth == 32 else f"{depth}-bit"
+        raise InputError(f"is a {what} {kind}; inkproof reads 8- and 16-bit documents", path)
+    if width * height > tiffio.MAX_PIXELS:
+        raise InputError(f"image too large to read whole: {width} × {height} px", path)
+    return fields, resources
+
+
+def _dpi(resources: dict[int, bytes], notes: list[str]) -> tuple[float, float]:
+    """Resource 1005 ResolutionInfo: hRes and vRes are 16.16 fixed pixels per inch whatever unit
+    Photoshop displays them in (specification, "ResolutionInfo structure")."""
+    data = resources.get(_RESOLUTION_INFO)
+    if data is not None and len(data) >= 16:
+        h_fixed, _, _, v_fixed, _, _ = struct.unpack_from(">IHHIHH", data)
+        h, v = h_fixed / 65536.0, v_fixed / 65536.0
+        if 0 < h <= tiffio.MAX_DPI and 0 < v <= tiffio.MAX_DPI:
+            return (h, v)
+    notes.append(f"no usable resolution (resource 1005): assumed {tiffio.DEFAULT_DPI:g} dpi")
+    return (tiffio.DEFAULT_DPI, tiffio.DEFAULT_DPI)
+
+
+def _planes(path: Path, channels: int, height: int, width: int, depth: int) -> tuple[np.ndarray, int]:
+    """The flattened image's channels as (C, H, W) unsigned integers, decoded by psd-tools, and the
+    index of the composite's transparency channel (−1: none; psd-tools' ``get_transparency_index``)."""
+    try:
+        from psd_tools import PSDImage
+        from psd_tools.api.utils import get_transparency_index
+    except ImportError as e:  # pragma: no cover - a dependency
+        raise InputError(f"psd-tools is not installed ({e}); pip install psd-tools", path) from None
+    try:
+        psd = PSDImage.open(path)
+        if not psd.has_preview():
+            raise InputError("was saved without a flattened image (\"Maximize PSD and PSB File "
+                             "Compatibility\" off); save it again with it on", path)
+        record = psd._record  # the parsed file: its image data section is the flattened image
+        data = record.image_data.get_data(record.header, split=False)
+        transparency = get_transparency_index(psd)
+    except InputError:
+        raise
+    except (ValueError, OSError, EOFError, struct.error, IndexError, KeyError, AssertionError) as e:
+        raise InputError(f"truncated or damaged Photoshop document ({type(e).__name__}: "
+                         f"{' '.join(str(e).split())[:160]})", path) from None
+    dtype = np.dtype(">u2") if depth == 16 else np.dtype(np.uint8)
+    need = channels * height * width * dtype.itemsize
+    if len(data) < need:
+        raise InputError(f"truncated Photoshop document (image data {len(data)} bytes, {need} expected)", path)
+    return np.frombuffer(data, dtype, channels * height * width).reshape(channels, height, width), transparency
+
+
+def read_psd(path: str | Path, *, spot_names: Sequence[str] | None = None,
+             rgb_options: dict | None = None) -> Job:
+    """Read a Photoshop document (PSD or PSB) into a ``Job`` (the module docstring lists the modes).
+
+    Domain: 8- or 16-bit CMYK, Multichannel, Grayscale or RGB documents with a flattened image.
+    Range: float32 coverage in [0, 1], 1 = solid ink (coverage = 1 − v / (2^bits − 1) for every
+    channel); separations in print order: process plates, then spots in channel order, each with
+    its DisplayInfo as ``Separation.hint``. dpi from resource 1005 (300 with a note when absent),
+    ``Job.icc_profile`` from resource 1039. RGB documents go to ``inkproof.io.rgb.rgb_job`` with
+    ``rgb_options`` (its keyword arguments).
+
+    Raises ``InputError`` (one line, naming the file) for a damaged or truncated document, a refused
+    mode or depth (saying what to do), a spot channel with no name (pass --spot-names), two
+    separations of one name.
+    """
+    path = Path(path)
+    (_, version, _, channels, height, width, depth, mode), raw_resources = _sections(path)
+    notes: list[str] = []
+    try:
+        resources = photoshop.parse_image_resources(raw_resources, source=path)
+    except InputError as e:
+        notes.append(f"Photoshop image resources ignored: {str(e).split(': ', 1)[-1]}")
+        resources = {}
+    dpi = _dpi(resources, notes)
+    icc = resources.get(_ICC_PROFILE)
+    icc_description = None
+    if icc is not None:
+        from inkproof.color.icc import profile_description
+        icc_description = profile_description(icc)
+        if icc_description is None:
+            notes.append("embedded ICC profile (resource 1039) is unreadable (kept as bytes, no description)")
+    planes, transparency = _planes(path, channels, height, width, depth)
+    maxval = float(2 ** depth - 1)
+    kind = "PSB" if version == 2 else "PSD"
+    if mode == _RGB:
+        from inkproof.io.rgb import rgb_job
+        if channels > 3:
+            notes.append(f"{channels - 3} extra channel(s) of an RGB document ignored (an RGB job has no spot plates)")
+        rgb = np.stack([p.astype(np.float32) / np.float32(maxval) for p in planes[:3]], axis=-1)
+        return rgb_job(rgb, dpi, path, icc, icc_description, notes=notes, **(rgb_options or {}))
+    if mode == _MULTICHANNEL:
+        separations = _multichannel(planes, maxval, resources, spot_names, notes, path)
+    else:
+        n_colour = 4 if mode == _CMYK else 1
+        if channels < n_colour:
+            raise InputError(f"{_MODES[mode]} {kind} with {channels} channel(s)", path)
+        process = PROCESS_INKS if mode == _CMYK else ("Black",)
+        if mode == _GRAYSCALE:
+            notes.append("Grayscale document: the grey channel is printed as the Black plate")
+        separations = [Separation(ink, _coverage(planes[i], maxval)) for i, ink in enumerate(process)]
+        n_samples = 4 + channels - n_colour  # extra_channels counts the extra samples after four
+        kinds = [2 if n_colour + i == transparency else 0 for i in range(channels - n_colour)]  # 2: alpha
+        extras = tiffio.extra_channels(n_samples, kinds, raw_resources or None, [], notes, path)
+        spots = tiffio.select_spots(extras, spot_names=spot_names, spot_polarity="photoshop",
+                                    has_resources=True, notes=notes, path=path)
+        for s in spots:
+            hint = s.display.hint if s.display is not None else None
+            separations.append(Separation(s.name, _coverage(planes[n_colour + s.index], maxval), hint))
+    tiffio._check_unique([s.name for s in separations], path)
+    notes.insert(0, f"{_MODES[mode]} {kind}, {depth}-bit, {channels} channel(s): the flattened image is read "
+                    "(layers are not composited again)")
+    return Job(tuple(separations), dpi, path, icc, icc_description, tuple(notes))
+
+
+def _coverage(plane: np.ndarray, maxval: float) -> np.ndarray:
+    return tiffio._coverage(plane, maxval, inverted=True)
+
+
+def _multichannel(planes: np.ndarray, maxval: float, resources: dict[int, bytes], spot_names,
+                  notes: list[str], path: Path) -> list[Separation]:
+    """Every channel an ink: process names → process plates (in CMYK order), the rest spots."""
+    n = planes.shape[0]
+    names = photoshop.channel_names(resources, source=path) if resources else []
+    displays = photoshop.display_info(resources, source=path) if resources else []
+    names = (list(names) + [""] * n)[:n]
+    displays = (list(displays) + [None] * n)[:n]
+    if any(d is not None and not d.is_spot for d in displays):
+        notes.append("Multichannel document: channels its DisplayInfo marks as alpha are printed as ink "
+                     "plates too (every channel of a Multichannel document is a plate)")
+    unnamed = [i for i, name in enumerate(names) if not name.strip()]
+    if unnamed:
+        if spot_names is None or len(spot_names) != len(unnamed):
+            raise InputError(f"Multichannel channel(s) {', '.join(str(i + 1) for i in unnamed)} have no name; "
+                             f"pass --spot-names with {len(unnamed)} name(s)", path)
+        for i, name in zip(unnamed, spot_names):
+            names[i] = name.strip()
+    elif spot_names:
+        notes.append("the channels are named in the file: --spot-names ignored")
+    process = {p.lower(): p for p in PROCESS_INKS}
+    found: dict[str, Separation] = {}
+    spots = []
+    for i in range(n):
+        name = names[i].strip()
+        hint = displays[i].hint if displays[i] is not None else None
+        if name.lower() in process:
+            found[process[name.lower()]] = Separation(process[name.lower()], _coverage(planes[i], maxval))
+        else:
+            spots.append(Separation(name, _coverage(planes[i], maxval), hint))
+    return [found[p] for p in PROCESS_INKS if p in found] + spots
