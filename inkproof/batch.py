@@ -76,7 +76,10 @@ class Row:
 
 
 def expand_inputs(inputs: list[str]) -> list[Path]:
-    """Files, folders (their job files, not recursive) and globs → sorted unique job paths."""
+    """Files, folders (their job files, not recursive) and globs → sorted unique job paths; a plate
+    set (``job(<ink>).tif``) is one job, ``folder/job.tif`` (``inkproof.io.tiff.collapse_plate_sets``)."""
+    from inkproof.io.tiff import collapse_plate_sets, plate_sets_in
+
     out: list[Path] = []
     for spec in inputs:
         if any(c in spec for c in "*?["):
@@ -87,8 +90,10 @@ def expand_inputs(inputs: list[str]) -> list[Path]:
         elif Path(spec).is_dir():
             out.extend(sorted(p for p in Path(spec).iterdir()
                               if p.is_file() and p.suffix.lower() in JOB_SUFFIXES and "(" not in p.name))
+            out.extend(plate_sets_in(spec))  # a plate set is a job, with or without its composite
         else:
             out.append(Path(spec))  # missing files become error rows, not a usage error
+    out = collapse_plate_sets(out)  # plates (a glob over them, or named one by one) → their set, once
     seen, unique = set(), []
     for p in out:
         key = os.path.abspath(p)
@@ -117,8 +122,20 @@ def batch_key(path: Path, opts: dict, library_digest: str) -> str:
     library, the inkproof version."""
     files = {k: _stamp(Path(str(opts[k]))) for k in FILE_OPTIONS
              if opts.get(k) is not None and Path(str(opts[k])).is_file()}
-    text = json.dumps([_stamp(path), opts, files, library_digest, __version__], sort_keys=True, default=str)
+    job = _stamp(path)
+    plates = _plate_files(path)
+    if plates:  # a plate set's files are its plates (the composite may be absent)
+        job = [job, *map(_stamp, plates)]
+    text = json.dumps([job, opts, files, library_digest, __version__], sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def _plate_files(path: Path) -> list[Path]:
+    from inkproof.io.tiff import is_plate_set, plate_set_files
+    try:
+        return plate_set_files(path) if is_plate_set(path) else []
+    except InputError:
+        return []
 
 
 def _output_name(path: Path, page: int | None, n_pages: int, suffix: str) -> str:

@@ -135,8 +135,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="spot-free pixels of a banded proof: link (default; a 25^4 device link, "
                         "dE00 <= 0.18 to the exact chain) or exact (the float chain per pixel)")
     o.add_argument("--stream", choices=["auto", "always", "never"], default=S,
-                   help="proof band by band in bounded memory: auto (default: every CMYK TIFF and PDF page; "
-                        "relief and plate sets whole), always (refuse a job that cannot be banded), never")
+                   help="proof band by band in bounded memory: auto (default: every CMYK TIFF, plate set and "
+                        "PDF page; relief, PSD and RGB images whole), always (refuse a job that cannot be banded), never")
     o.add_argument("--sweep", type=_sweep_count, default=S, metavar="N",
                    help="N views as the head moves left to right: -o .png (animated), .gif or .mp4, "
                         "plus a contact sheet NAME-sheet.png")
@@ -148,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p = sub.add_parser("proof", help="render a soft proof of a job")
-    p.add_argument("job", help="job file: PDF, CMYK(+spot) TIFF, a tiffsep plate set, or 1-bit RIP plates (files or folder)")
+    p.add_argument("job", help="job file: PDF, CMYK(+spot) TIFF, PSD/PSB, an RGB image (converted to the press), "
+                               "a tiffsep plate set (a plate, job.tif or the folder), or 1-bit RIP plates")
     p.add_argument("-o", "--output", required=True, help="output .png or .tif")
     p.add_argument("--config", help="TOML file with option defaults")
     p.add_argument("--page", type=int, default=argparse.SUPPRESS, help="PDF page to proof (1-based, default 1)")

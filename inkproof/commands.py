@@ -162,8 +162,9 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     ``--stream auto`` (the default) proofs band by band whenever the job can be read that way — a
     stripped CMYK(+spot) TIFF or a PDF page, either engine: memory is bounded by the band, not the
     page, and spot-free pixels take the device link (``--precision``), so it is also the faster path
-    (an A5 page at 300 dpi: 0.28 s against 0.54 s whole, ``benchmarks/jobs_throughput.py``). Proofed
-    whole: other jobs (tiled or rotated TIFFs, plate sets, RIP plates), ``--normal-map`` (relief
+    (an A5 page at 300 dpi: 0.28 s against 0.54 s whole, ``benchmarks/jobs_throughput.py``); a plate
+    set is banded as its plates, whichever of its names is given. Proofed whole: other jobs (tiled or
+    rotated TIFFs, RIP plates, PSD, RGB images), ``--normal-map`` (relief
     needs the page), ``--stream never``, and with ``--bloom`` > 0 a page of at most
     ``BLOOM_WHOLE_PAGE_PX`` (the glare spreads across bands; a larger page streams without it). ``--stream always`` refuses a job that cannot be banded
     instead of holding it whole. ``progress(band, bands)``: after each band, as ``stream_proof``."""
@@ -219,7 +220,7 @@ def _whole_page(job_path: str | Path, opts: dict):
 
     job = read_job(job_path, spot_names=opts["spot_names"], page=int(opts["page"]), dpi=opts["dpi"],
                    pdf_engine=opts["pdf_engine"], box=opts["box"], timeout=float(opts["gs_timeout"]),
-                   memory_mb=_pdf_memory(opts))
+                   memory_mb=_pdf_memory(opts), press=str(opts["press"]))
     static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
     return job, static, view_setup(opts, face_size=render.face_size_for(static.gloss))
 
@@ -250,23 +251,31 @@ def band_source(job_path: str | Path, opts: dict, *, strict: bool = False):
     from inkproof.io.tiff import looks_like_tiff
 
     path = Path(job_path)
-    if not path.is_file():
+    if not path.is_file() and not _plate_set(path):
         if strict and path.is_dir():
-            raise InputError("--stream always: a folder of plates is proofed whole, not band by band", path)
+            raise InputError("--stream always: this folder holds no plate set to proof band by band", path)
         return None  # missing: read_job says so
     if stream.is_pdf(path):  # a bad PDF or page raises here what read_pdf would
         return stream.PdfBandSource(path, dpi=opts["dpi"], page=int(opts["page"]), engine=opts["pdf_engine"],
                                     box=opts["box"], timeout=float(opts["gs_timeout"]), memory_mb=_pdf_memory(opts))
-    if not looks_like_tiff(path):
+    if path.is_file() and not looks_like_tiff(path):
         if strict:
             raise InputError("--stream always: only a CMYK TIFF or a PDF page can be proofed band by band", path)
         return None
     try:
-        return stream.TiffBandSource(job_path, spot_names=opts["spot_names"])
+        return stream.tiff_band_source(job_path, spot_names=opts["spot_names"])  # plate sets too
     except InputError:
         if strict:
             raise
         return None  # tiled, rotated or not CMYK: read_job says what is wrong, or reads it whole
+
+
+def _plate_set(path: Path) -> bool:
+    from inkproof.io.tiff import is_plate_set
+    try:
+        return is_plate_set(path)
+    except InputError:
+        return False  # a folder of several sets: read_job says so
 
 
 def bloom_strength(value) -> float:

@@ -61,8 +61,9 @@ from inkproof.inks import InkLibrary
 from inkproof.io import tiff as tiffio
 from inkproof.job import PROCESS_INKS, Job, Separation, SpotHint
 
-__all__ = ["BAND_PX", "BandChannel", "BandSource", "PdfBandSource", "TiffBandSource",
-           "StreamResult", "face_size_for_inks", "open_band_source", "proof_band", "stream_proof"]
+__all__ = ["BAND_PX", "BandChannel", "BandSource", "PdfBandSource", "PlateBandSource", "TiffBandSource",
+           "StreamResult", "face_size_for_inks", "open_band_source", "proof_band", "stream_proof",
+           "tiff_band_source"]
 
 #: Pixels per band (≈ 1 Mpx: 125 rows of a B1 sheet). Small enough that a band whose every pixel
 #: is metallic (the float path, ≈ 250 B/px of temporaries) stays well under the 1 GB budget, large
@@ -209,34 +210,122 @@ class TiffBandSource(_RawBands):
 
         rows = rows or self.band_rows()
         h, w = self.shape
-        lay = self._layout
-        rps, per_plane, n_samples = lay["rowsperstrip"], lay["strips_per_plane"], lay["samples"]
         with tifffile.TiffFile(self.path) as tif:
             page = tif.pages.first
-            fh = tif.filehandle
-            decode = page.decode
             for r0 in range(0, h, rows):
                 r1 = min(h, r0 + rows)
-                band = np.empty((r1 - r0, w, n_samples), page.dtype)
-                for s in range(r0 // rps, (r1 - 1) // rps + 1):
-                    for plane in range(lay["planes"]):
-                        index = plane * per_plane + s
-                        fh.seek(page.dataoffsets[index])
-                        data = fh.read(page.databytecounts[index])
-                        try:
-                            seg, _, _ = decode(data, index, jpegtables=page.jpegtables)
-                        except tiffio._TIFF_ERRORS as e:
-                            raise InputError(f"cannot decode strip {index} ({tiffio._describe(e)})",
-                                             self.path) from None
-                        seg = seg.reshape(-1, w, seg.shape[-1])
-                        top = s * rps
-                        lo, hi = max(r0, top), min(r1, top + rps, h)
-                        part = seg[lo - top:hi - top]
-                        if lay["planes"] == 1:
-                            band[lo - r0:hi - r0] = part
-                        else:
-                            band[lo - r0:hi - r0, :, plane] = part[..., 0]
+                band = np.empty((r1 - r0, w, self.n_samples), page.dtype)
+                _strip_rows(tif, page, self._layout, r0, r1, band, self.path)
                 yield r0, band
+
+
+def _strip_rows(tif, page, lay: dict, r0: int, r1: int, band: np.ndarray, path: Path) -> None:
+    """Decode the strips of rows ``r0``…``r1`` of a stripped TIFF page (``lay``: its rows per strip,
+    strips per plane, planes) into ``band`` ((r1 − r0) × W × samples)."""
+    h, w = int(page.imagelength), band.shape[1]
+    rps, per_plane = lay["rowsperstrip"], lay["strips_per_plane"]
+    fh, decode = tif.filehandle, page.decode
+    for s in range(r0 // rps, (r1 - 1) // rps + 1):
+        for plane in range(lay["planes"]):
+            index = plane * per_plane + s
+            fh.seek(page.dataoffsets[index])
+            data = fh.read(page.databytecounts[index])
+            try:
+                seg, _, _ = decode(data, index, jpegtables=page.jpegtables)
+            except tiffio._TIFF_ERRORS as e:
+                raise InputError(f"cannot decode strip {index} ({tiffio._describe(e)})", path) from None
+            seg = seg.reshape(-1, w, seg.shape[-1])
+            top = s * rps
+            lo, hi = max(r0, top), min(r1, top + rps, h)
+            part = seg[lo - top:hi - top]
+            if lay["planes"] == 1:
+                band[lo - r0:hi - r0] = part
+            else:
+                band[lo - r0:hi - r0, :, plane] = part[..., 0]
+
+
+def _strip_layout(page, path: Path, n_samples: int) -> dict:
+    """The strip layout of a page the band readers take (stripped, Orientation 1, 8 or 16 bits),
+    or an InputError saying why the page must be read whole."""
+    if page.is_tiled:
+        raise InputError("streaming reads stripped TIFFs; this one is tiled (use the whole-page path)", path)
+    if tiffio._int_tag(page, 274, 1) != 1:
+        raise InputError("streaming reads Orientation 1 (top-left) only (use the whole-page path)", path)
+    if page.bitspersample not in (8, 16):
+        raise InputError(f"streaming reads 8- or 16-bit samples, this file has {page.bitspersample}", path)
+    planar = int(page.planarconfig) == 2
+    h = int(page.imagelength)
+    rps = min(int(page.rowsperstrip or h), h)
+    per_plane = math.ceil(h / rps)
+    layout = {"rowsperstrip": rps, "strips_per_plane": per_plane, "samples": n_samples,
+              "planes": n_samples if planar else 1}
+    if len(page.dataoffsets) != per_plane * layout["planes"]:
+        raise InputError(f"{len(page.dataoffsets)} strips, expected {per_plane * layout['planes']}", path)
+    return layout
+
+
+class PlateBandSource(_RawBands):
+    """A plate set (Ghostscript ``tiffsep``'s ``job(<ink>).tif``, however it is named: a plate, the
+    composite ``job.tif``, the base name or the folder) read strip by strip, every plate at once.
+
+    Interprets the plates exactly as ``inkproof.io.tiff.read_plates`` does (the same
+    ``plate_set_header``: names, print order, polarity per plate, dpi and notes); raw sample k of a
+    band is plate k made subtractive (0 = no ink, as a CMYK TIFF's process samples, which the fused
+    CMYK kernel reads), so ``band_job`` gives ``read_plates``' coverage bit for bit. Domain:
+    stripped 8- or 16-bit plates of one bit depth, Orientation 1. Raises ``InputError`` for what
+    ``read_plates`` refuses, and for plates to be read whole (tiled, rotated, 1-bit, mixed depths).
+    """
+
+    def __init__(self, path: str | Path):
+        import tifffile
+
+        headers, notes = tiffio.plate_set_header(path)
+        self.path = tiffio.plate_set_source(headers)
+        self.shape, self.dpi, self.notes = headers[0].shape, headers[0].dpi, tuple(notes)
+        self.icc_profile = self.icc_description = None
+        depths = {p.maxval for p in headers}
+        if len(depths) > 1:
+            raise InputError("streaming reads plates of one bit depth; these differ (use the whole-page path)",
+                             self.path)
+        self.maxval = depths.pop()
+        # raw samples are made subtractive (0 = no ink) as a CMYK TIFF's process samples: the fused
+        # CMYK kernel reads them so (``PlateHeader.subtractive``, as ``read_plates`` does)
+        self.channels = tuple(BandChannel(p.ink, k, False) for k, p in enumerate(headers))
+        self._headers = headers
+        self._plates = [p.path for p in headers]
+        self._layouts = []
+        for f in self._plates:
+            with tifffile.TiffFile(f) as tif:
+                self._layouts.append(_strip_layout(tif.pages.first, f, 1))
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.channels)
+
+    def band_rows(self, max_px: int = BAND_PX) -> int:
+        """Rows per band: at most ``max_px`` pixels, a multiple of the first plate's strip height."""
+        rps = self._layouts[0]["rowsperstrip"]
+        return max(rps, (max(1, max_px // max(self.shape[1], 1)) // rps) * rps)
+
+    def bands(self, rows: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+        """(first row, raw samples rows×W×plates in the plates' integer type) per band, top to bottom."""
+        import tifffile
+
+        rows = rows or self.band_rows()
+        h, w = self.shape
+        tifs = [tifffile.TiffFile(f) for f in self._plates]
+        try:
+            pages = [t.pages.first for t in tifs]
+            for r0 in range(0, h, rows):
+                r1 = min(h, r0 + rows)
+                band = np.empty((r1 - r0, w, len(tifs)), pages[0].dtype)
+                for k, (tif, page, lay) in enumerate(zip(tifs, pages, self._layouts)):
+                    _strip_rows(tif, page, lay, r0, r1, band[..., k:k + 1], self._plates[k])
+                    self._headers[k].subtractive(band[..., k])
+                yield r0, band
+        finally:
+            for t in tifs:
+                t.close()
 
 
 class PdfBandSource(_RawBands):
@@ -292,13 +381,24 @@ class PdfBandSource(_RawBands):
 
 def open_band_source(path: str | Path, *, spot_names: Sequence[str] | None = None, page: int = 1,
                      dpi: float | None = None, pdf_engine: str = "mupdf", box: str = "trim",
-                     timeout: float | None = None) -> TiffBandSource | PdfBandSource:
+                     timeout: float | None = None) -> TiffBandSource | PdfBandSource | PlateBandSource:
     """The band source for the job at ``path``: a PDF (``%PDF-`` header or ``.pdf``) → ``PdfBandSource``
-    (``page``, ``dpi``, ``pdf_engine``, ``box``, ``timeout``), anything else → ``TiffBandSource``
+    (``page``, ``dpi``, ``pdf_engine``, ``box``, ``timeout``), anything else → ``tiff_band_source``
     (``spot_names``). Raises what the source raises (``InputError`` naming the file)."""
     path = Path(path)
     if is_pdf(path):
         return PdfBandSource(path, dpi=dpi, page=page, engine=pdf_engine, box=box, timeout=timeout)
+    return tiff_band_source(path, spot_names=spot_names)
+
+
+def tiff_band_source(path: str | Path, *, spot_names: Sequence[str] | None = None
+                     ) -> TiffBandSource | PlateBandSource:
+    """A plate set — a plate ``job(Ink).tif``, the composite ``job.tif`` (which carries no spot inks:
+    tiffsep writes CMYK only) or base ``job`` with plates beside it, a folder of one set — →
+    ``PlateBandSource`` (a plate set is read as plates however it is named, as ``read_job`` does);
+    any other TIFF → ``TiffBandSource``."""
+    if tiffio.is_plate_set(path):
+        return PlateBandSource(path)
     return TiffBandSource(path, spot_names=spot_names)
 
 
@@ -324,20 +424,8 @@ def _read_header(path: Path, spot_names, spot_polarity):
         n_samples = tiffio.separated_samples(page, path)
         maxval = tiffio._sample_max(page, path)
         tiffio.check_page_data(page, path)
-        if page.is_tiled:
-            raise InputError("streaming reads stripped TIFFs; this one is tiled (use the whole-page path)", path)
-        if tiffio._int_tag(page, 274, 1) != 1:
-            raise InputError("streaming reads Orientation 1 (top-left) only (use the whole-page path)", path)
-        if page.bitspersample not in (8, 16):
-            raise InputError(f"streaming reads 8- or 16-bit samples, this file has {page.bitspersample}", path)
-        planar = int(page.planarconfig) == 2
+        layout = _strip_layout(page, path, n_samples)
         h, w = int(page.imagelength), int(page.imagewidth)
-        rps = min(int(page.rowsperstrip or h), h)
-        per_plane = math.ceil(h / rps)
-        layout = {"rowsperstrip": rps, "strips_per_plane": per_plane, "samples": n_samples,
-                  "planes": n_samples if planar else 1}
-        if len(page.dataoffsets) != per_plane * layout["planes"]:
-            raise InputError(f"{len(page.dataoffsets)} strips, expected {per_plane * layout['planes']}", path)
         dpi = tiffio._dpi(page, notes)
         icc, icc_description = tiffio._icc(page, path, notes)
         resources_raw = tiffio._tag(page, tiffio._TAG_PHOTOSHOP)

@@ -422,7 +422,7 @@ class TestCommandLine:
         plates = tmp_path / "plates"
         plates.mkdir()
         code, out, err = proof(str(plates), "--stream", "always", "-o", str(tmp_path / "refused.png"))
-        assert code == 2 and "folder of plates" in err and not (tmp_path / "refused.png").exists()
+        assert code == 2 and "no plate set" in err and not (tmp_path / "refused.png").exists()
 
 
 #: Peak resident memory allowed for a B1 sheet at 300 dpi (the issue's budget: 1 GB).

@@ -11,9 +11,15 @@
   beside it) → ``read_plates``;
 * 1-bit plates (a RIP's screened output: ``job(Ink).tif``, or a folder of them) →
   ``read_screened_plates``, descreened to ``dpi`` (default 300);
+* a folder holding one plate set (``job(*).tif``) → ``read_plates`` (a folder of 1-bit plates →
+  ``read_screened_plates``): a plate set is one job however it is named (a plate, the composite, the
+  base name or the folder);
 * a PDF (``%PDF-`` header, or named .pdf) → ``read_pdf``: page ``page`` (default 1) rasterised at ``dpi``
   (default 300) by ``pdf_engine`` (``"mupdf"`` or ``"gs"``), showing ``box`` (default the TrimBox).
-  ``read_pdf`` itself reads several pages at once.
+  ``read_pdf`` itself reads several pages at once;
+* a Photoshop document (``8BPS``: PSD or PSB) → ``read_psd`` (CMYK, Multichannel, Grayscale, RGB);
+* an RGB image (an RGB TIFF, PNG, JPEG) → ``read_rgb_image``: converted to the press CMYK (``press``,
+  the proof's ``--press``) through its embedded profile, as a RIP does (``inkproof.io.rgb``).
 """
 
 from __future__ import annotations
@@ -24,14 +30,19 @@ from pathlib import Path
 from inkproof.errors import InputError
 from inkproof.io.descreen import find_screened_plates, is_screened_plate, read_screened_plates
 from inkproof.io.pdf import Box, Engine, read_pdf
-from inkproof.io.tiff import (SpotPolarity, find_plates, looks_like_tiff, plate_ink_name, read_plates,
-                              read_tiff, tiff_layout)
+from inkproof.io.psd import looks_like_psd, read_psd
+from inkproof.io.rgb import read_rgb_image
+from inkproof.io.tiff import (SpotPolarity, find_plates, looks_like_tiff, plate_ink_name, plate_set_files,
+                              read_plates, read_tiff, tiff_layout)
 from inkproof.job import Job
 
-__all__ = ["read_job", "read_pdf", "read_plates", "read_screened_plates", "read_tiff"]
+__all__ = ["read_job", "read_pdf", "read_plates", "read_psd", "read_rgb_image", "read_screened_plates",
+           "read_tiff"]
 
 _SEPARATED = 5
 _GREY = (0, 1)
+_RGB = (2, 6)  # RGB, YCbCr (JPEG-in-TIFF)
+_IMAGE_MAGIC = (b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff")  # PNG, JPEG
 
 
 def _proof_dpi(dpi: float | None) -> dict:
@@ -49,13 +60,14 @@ def _sniff(path: Path) -> bytes:
 def read_job(path: str | Path, *, spot_names: Sequence[str] | None = None,
              spot_polarity: SpotPolarity = "photoshop", page: int = 1, dpi: float | None = None,
              pdf_engine: Engine = "mupdf", box: Box = "trim", timeout: float | None = None,
-             memory_mb: float | None = None) -> Job:
+             memory_mb: float | None = None, press: str | None = None) -> Job:
     """Read a print job from ``path``, choosing the reader by content (see the module docstring).
 
     ``spot_names``: names for spot channels the file leaves unnamed (the CLI's ``--spot-names``);
     ``spot_polarity``: see ``read_tiff``. ``page`` (1-based), ``pdf_engine`` and ``box``: for PDFs
     (see ``read_pdf``, as ``timeout`` and ``memory_mb``: None = its defaults); ``dpi``: the raster resolution of a PDF and the proof resolution 1-bit plates
-    are descreened to (default 300; contone TIFFs keep their own, with a note).
+    are descreened to (default 300; contone TIFFs keep their own, with a note). ``press``: the press
+    profile (a ``--press`` value) RGB jobs are converted to (None: FOGRA39).
     Range: a ``Job`` with float32 coverage planes in [0, 1].
     Raises ``InputError`` (one line, naming the file) for anything that is not a readable job.
     """
@@ -69,17 +81,28 @@ def read_job(path: str | Path, *, spot_names: Sequence[str] | None = None,
     if path.is_dir():
         if find_screened_plates(path):
             return read_screened_plates(path, **_proof_dpi(dpi))
-        raise InputError("is a folder, not a job file", path)
+        plates = plate_set_files(path)  # several sets: an error naming them
+        if plates:
+            return _own_resolution(read_plates(path), dpi)
+        raise InputError("is a folder with no plate set (job(Cyan).tif …) in it; name a job file", path)
     head = _sniff(path)
     if not looks_like_tiff(path):
         if head.startswith(b"%PDF") or path.suffix.lower() == ".pdf":  # read_pdf names what is wrong
             extra = {k: v for k, v in (("timeout", timeout), ("memory_mb", memory_mb)) if v is not None}
             return read_pdf(path, pages=[page], engine=pdf_engine, box=box, **_proof_dpi(dpi), **extra)[0]
         if head.startswith(b"8BPS"):
-            raise InputError("is a Photoshop document; save it as TIFF (with spot channels) first", path)
+            if not looks_like_psd(head):
+                raise InputError(f"damaged Photoshop document (version {head[4:6]!r})", path)
+            return _own_resolution(read_psd(path, spot_names=spot_names, rgb_options={"press": press}), dpi)
+        if head.startswith(_IMAGE_MAGIC):
+            return _own_resolution(read_rgb_image(path, press=press), dpi)
         kind = "empty file" if not head else f"starts with {head[:4]!r}"
-        raise InputError(f"not a TIFF file ({kind})", path)
+        if path.suffix.lower() in (".tif", ".tiff"):
+            raise InputError(f"not a TIFF file ({kind})", path)
+        raise InputError(f"not a job file: neither PDF, TIFF, PSD, PNG nor JPEG ({kind})", path)
     photometric, samples = tiff_layout(path)
+    if photometric in _RGB:
+        return _own_resolution(read_rgb_image(path, press=press), dpi)
     if photometric in _GREY and samples == 1 and plate_ink_name(path) is not None:
         if is_screened_plate(path):
             return read_screened_plates(path, **_proof_dpi(dpi))
@@ -97,5 +120,5 @@ def _own_resolution(job: Job, dpi: float | None) -> Job:
     """A contone job keeps its resolution; a requested ``dpi`` is noted, not applied."""
     if dpi is None or job.dpi == (dpi, dpi):
         return job
-    note = f"dpi {dpi:g} asked for, but contone TIFF jobs keep their own ({job.dpi[0]:g} dpi)"
+    note = f"dpi {dpi:g} asked for, but contone jobs (TIFF, PSD, images) keep their own ({job.dpi[0]:g} dpi)"
     return Job(job.separations, job.dpi, job.source, job.icc_profile, job.icc_description, job.notes + (note,))

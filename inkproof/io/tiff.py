@@ -55,8 +55,13 @@ from inkproof.job import PROCESS_INKS, Job, Separation
 __all__ = [
     "DEFAULT_DPI",
     "SpotPolarity",
+    "collapse_plate_sets",
     "find_plates",
+    "is_plate_set",
     "plate_ink_name",
+    "plate_set_files",
+    "plate_set_job",
+    "plate_sets_in",
     "read_plates",
     "read_tiff",
 ]
@@ -759,50 +764,59 @@ def _plate_order(plates: list[tuple[str, Path]]) -> list[tuple[str, Path]]:
     return procs + spots
 
 
-def _read_plate(path: Path) -> tuple[np.ndarray, tuple[float, float], list[str]]:
-    notes: list[str] = []
-    with _open_tiff(path) as (tif, log):
-        page = _first_page(tif, path, log)
-        photometric = int(page.photometric)
-        if photometric not in (_MINISBLACK, _MINISWHITE) or int(page.samplesperpixel) != 1:
-            found = _PHOTOMETRIC_NAMES.get(photometric, f"photometric {photometric}")
-            raise InputError(f"a separation plate must be one grey channel, this is {found} with "
-                             f"{page.samplesperpixel} sample(s)", path)
-        maxval = _sample_max(page, path)
-        plane = _orient(_read_planes(page, path), _int_tag(page, 274, 1))[0]
-        dpi = _dpi(page, notes)
-        notes.extend(_log_notes(log))
-    # A plate shows ink as dark (a film positive): coverage = 1 − brightness. BlackIsZero (tiffsep)
-    # → 1 − v/max; WhiteIsZero → v/max.
-    coverage = _coverage(plane, maxval, inverted=photometric == _MINISBLACK)
-    return coverage, dpi, notes
+@dataclass(frozen=True)
+class PlateHeader:
+    """One plate of a set as its header gives it: ink, file, (H, W) after orientation, dpi, photometric
+    (0 WhiteIsZero, 1 BlackIsZero), the largest sample value, Orientation, and tifffile's notes."""
+
+    ink: str
+    path: Path
+    shape: tuple[int, int]
+    dpi: tuple[float, float]
+    photometric: int
+    maxval: float
+    orientation: int
+    notes: tuple[str, ...]
+
+    @property
+    def inverted(self) -> bool:
+        """True when the stored maximum means no ink (BlackIsZero: a plate shows ink as dark)."""
+        return self.photometric == _MINISBLACK
+
+    def subtractive(self, stored: np.ndarray) -> np.ndarray:
+        """Stored samples → 0 = no ink, maxval = solid (in place for a writable array), as the
+        process samples of a CMYK TIFF: what the band kernels read (``inkproof.stream``)."""
+        if self.inverted:
+            np.subtract(stored.dtype.type(self.maxval), stored, out=stored, casting="unsafe")
+        return stored
 
 
-def read_plates(paths: str | Path | Sequence[str | Path]) -> Job:
-    """Read single-plate grey TIFFs (Ghostscript ``tiffsep`` output) into a ``Job``.
+def _plate_page(tif, path: Path, log) -> tifffile.TiffPage:
+    page = _first_page(tif, path, log)
+    photometric = int(page.photometric)
+    if photometric not in (_MINISBLACK, _MINISWHITE) or int(page.samplesperpixel) != 1:
+        found = _PHOTOMETRIC_NAMES.get(photometric, f"photometric {photometric}")
+        raise InputError(f"a separation plate must be one grey channel, this is {found} with "
+                         f"{page.samplesperpixel} sample(s)", path)
+    return page
 
-    ``paths``: a sequence of plate files, or one path — a plate (``job(Gold).tif``: its siblings
-    are gathered too), the composite ``job.tif`` or the base ``job`` — whose ``job(<ink>).tif``
-    siblings are read. Plate name = text inside the last parentheses (``%XX`` decoded); process
-    names are matched case-insensitively. Print order: Cyan, Magenta, Yellow, Black, then the spot
-    plates in file-name order. Domain: 1-, 8- or 16-bit grey plates; BlackIsZero plates (tiffsep)
-    store 2^bits − 1 = no ink, so coverage = 1 − v/(2^bits − 1) (WhiteIsZero: v/(2^bits − 1)).
-    Range: float32 coverage in [0, 1]. dpi from the first plate.
 
-    Raises ``InputError``: no plates found, a file that is not a single grey channel, two plates of
-    one ink, plates of different sizes — plus every error of reading a TIFF (missing, truncated…).
-    """
+def plate_set_header(paths: str | Path | Sequence[str | Path]) -> tuple[list[PlateHeader], list[str]]:
+    """The plates of a set (``read_plates``'s ``paths``) in print order, each header read and checked
+    (one grey channel, same size as the first), and the set's notes — without decoding any pixels:
+    the part of ``read_plates`` the banded reader (``inkproof.stream.PlateBandSource``) shares."""
     if isinstance(paths, (str, Path)):
         start = Path(paths)
-        files = find_plates(start)
+        files = plate_set_files(start)
         if not files:
             raise InputError("no separation plates named like job(Cyan).tif found", start)
-        note = [f"read {len(files)} plates {files[0].parent / (_plate_base(start) + '(*).tif')}"]
+        base = _plate_base(files[0])
+        notes = [f"read {len(files)} plates {files[0].parent / (base + '(*).tif')}"]
     else:
         files = [Path(p) for p in paths]
         if not files:
             raise InputError("no separation plates given")
-        note = []
+        notes = []
     named = []
     for f in files:
         ink = plate_ink_name(f)
@@ -811,21 +825,152 @@ def read_plates(paths: str | Path | Sequence[str | Path]) -> Job:
         named.append((ink, f))
     ordered = _plate_order(named)
     _check_unique([n for n, _ in ordered], ordered[0][1].parent)
-    separations, notes, dpi, shape0 = [], list(note), None, None
+    headers: list[PlateHeader] = []
     for ink, f in ordered:
-        coverage, plate_dpi, plate_notes = _read_plate(f)
-        if shape0 is None:
-            shape0, dpi, first = coverage.shape, plate_dpi, f
-        elif coverage.shape != shape0:
-            raise InputError(f"plate is {coverage.shape[1]} × {coverage.shape[0]} px but "
-                             f"{first.name} is {shape0[1]} × {shape0[0]} px", f)
-        elif plate_dpi != dpi:
-            notes.append(f"{f.name} is {plate_dpi[0]:g} dpi, {first.name} {dpi[0]:g} dpi: "
-                         f"the job uses {first.name}'s")
+        plate_notes: list[str] = []
+        with _open_tiff(f) as (tif, log):
+            page = _plate_page(tif, f, log)
+            check_page_data(page, f)
+            maxval = _sample_max(page, f)
+            orientation = _int_tag(page, 274, 1)
+            h, w = int(page.imagelength), int(page.imagewidth)
+            dpi = _dpi(page, plate_notes)
+            plate_notes.extend(_log_notes(log))
+        if orientation in (5, 6, 7, 8):
+            h, w, dpi = w, h, (dpi[1], dpi[0])
+        header = PlateHeader(ink, f, (h, w), dpi, int(page.photometric), maxval, orientation, tuple(plate_notes))
+        if headers:
+            first = headers[0]
+            if header.shape != first.shape:
+                raise InputError(f"plate is {w} × {h} px but {first.path.name} is {first.shape[1]} × "
+                                 f"{first.shape[0]} px", f)
+            if header.dpi != first.dpi:
+                notes.append(f"{f.name} is {header.dpi[0]:g} dpi, {first.path.name} {first.dpi[0]:g} dpi: "
+                             f"the job uses {first.path.name}'s")
         notes.extend(f"{f.name}: {n}" for n in plate_notes)
-        separations.append(Separation(ink, coverage))
-    source = ordered[0][1].parent / (_plate_base(ordered[0][1]) + ".tif")
-    return Job(tuple(separations), dpi, source, notes=tuple(notes))
+        headers.append(header)
+    return headers, notes
+
+
+def plate_set_source(headers: Sequence[PlateHeader]) -> Path:
+    """The job path a plate set stands for: ``folder/job.tif`` (the composite's name, whether or not
+    the composite exists)."""
+    first = headers[0].path
+    return first.parent / (_plate_base(first) + ".tif")
+
+
+def read_plates(paths: str | Path | Sequence[str | Path]) -> Job:
+    """Read single-plate grey TIFFs (Ghostscript ``tiffsep`` output) into a ``Job``.
+
+    ``paths``: a sequence of plate files, or one path — a plate (``job(Gold).tif``: its siblings
+    are gathered too), the composite ``job.tif``, the base ``job``, or a folder holding one plate
+    set (``plate_set_files``) — whose ``job(<ink>).tif`` plates are read. Plate name = text inside
+    the last parentheses (``%XX`` decoded); process names are matched case-insensitively. Print
+    order: Cyan, Magenta, Yellow, Black, then the spot plates in file-name order. Domain: 1-, 8- or
+    16-bit grey plates; BlackIsZero plates (tiffsep) store 2^bits − 1 = no ink, so coverage = 1 −
+    v/(2^bits − 1) (WhiteIsZero: v/(2^bits − 1)). Range: float32 coverage in [0, 1]. dpi from the
+    first plate.
+
+    Raises ``InputError``: no plates found, a file that is not a single grey channel, two plates of
+    one ink, plates of different sizes — plus every error of reading a TIFF (missing, truncated…).
+    """
+    headers, notes = plate_set_header(paths)
+    separations = []
+    for plate in headers:
+        with _open_tiff(plate.path) as (tif, log):
+            page = _plate_page(tif, plate.path, log)
+            plane = np.array(_orient(_read_planes(page, plate.path), plate.orientation)[0])
+        # A plate shows ink as dark (a film positive): coverage = 1 − brightness. BlackIsZero (tiffsep)
+        # → (max − v)/max; WhiteIsZero → v/max.
+        separations.append(Separation(plate.ink, _coverage(plate.subtractive(plane), plate.maxval, inverted=False)))
+    return Job(tuple(separations), headers[0].dpi, plate_set_source(headers), notes=tuple(notes))
+
+
+# --------------------------------------------------------------------------------------------
+# Plate sets as one job (proof, batch, preflight and view)
+
+
+def _plate_bases(folder: Path) -> dict[str, list[Path]]:
+    """Plate files of ``folder`` by plate-set base name (``job`` for ``job(Cyan).tif``)."""
+    sets: dict[str, list[Path]] = {}
+    try:
+        entries = sorted(folder.iterdir(), key=lambda p: p.name)
+    except OSError:
+        return {}
+    for p in entries:
+        m = _PLATE_RE.match(p.name)
+        if m and m["ink"] and p.is_file():
+            sets.setdefault(m["base"], []).append(p)
+    return sets
+
+
+def plate_sets_in(folder: str | Path) -> list[Path]:
+    """One job path per plate set in ``folder`` (``folder/job.tif`` for plates ``job(<ink>).tif``,
+    whether or not the composite ``job.tif`` is there), in name order; ``[]`` for none."""
+    folder = Path(folder)
+    return [folder / f"{base}.tif" for base in _plate_bases(folder)]
+
+
+def plate_set_files(path: str | Path) -> list[Path]:
+    """The plate files of the plate-set job ``path`` names, or ``[]``: a plate ``job(Gold).tif``, the
+    composite ``job.tif`` or base ``job`` with plates beside it (``find_plates``), or a folder
+    holding exactly one plate set. A folder of several sets is an ``InputError`` naming them (one
+    job is asked for; ``inkproof batch`` proofs each)."""
+    path = Path(path)
+    if path.is_dir():
+        sets = _plate_bases(path)
+        if len(sets) > 1:
+            names = ", ".join(f"{b}.tif" for b in list(sets)[:4]) + (" …" if len(sets) > 4 else "")
+            raise InputError(f"holds {len(sets)} plate sets ({names}): name one, or use inkproof batch", path)
+        return next(iter(sets.values()), [])
+    return find_plates(path)
+
+
+def plate_set_job(path: str | Path) -> Path | None:
+    """The job path (``folder/job.tif``) of the plate set ``path`` belongs to — a plate, the composite
+    or base name of a set, or a folder of one set — or None when ``path`` is not part of a plate set."""
+    try:
+        files = plate_set_files(path)
+    except InputError:
+        return None
+    return files[0].parent / (_plate_base(files[0]) + ".tif") if files else None
+
+
+def is_plate_set(path: str | Path) -> bool:
+    """True when ``read_job`` reads ``path`` as a plate set: a folder of one set, a missing ``job`` or
+    ``job.tif`` with plates ``job(*).tif`` beside it, a one-channel grey TIFF with a plate name, or a
+    CMYK-only composite ``job.tif`` with plates beside it (tiffsep's composite carries no spots; a
+    CMYK + spot TIFF is its own job). A folder of several sets raises ``plate_set_files``' error."""
+    path = Path(path)
+    if path.is_dir():
+        return bool(plate_set_files(path))
+    if not path.exists():
+        return plate_ink_name(path) is None and bool(find_plates(path))
+    if not looks_like_tiff(path):
+        return False
+    try:
+        photometric, samples = tiff_layout(path)
+    except InputError:
+        return False
+    if photometric in (_MINISWHITE, _MINISBLACK) and samples == 1:
+        return plate_ink_name(path) is not None
+    return photometric == _SEPARATED and samples == 4 and bool(find_plates(path))
+
+
+def collapse_plate_sets(paths: Sequence[str | Path]) -> list[Path]:
+    """``paths`` with every file of a plate set (its plates, its composite) replaced by the set's job
+    path, each set once, where it first appears: five plates named by a glob, or a folder listing,
+    are one job. Other paths are kept as they are, in order."""
+    out: list[Path] = []
+    seen: set[Path] = set()
+    for p in map(Path, paths):
+        job = plate_set_job(p) if p.suffix.lower() in (".tif", ".tiff") and is_plate_set(p) else None
+        item = job if job is not None else p
+        key = item.absolute()
+        if job is None or key not in seen:
+            out.append(item)
+        seen.add(key)
+    return out
 
 
 def looks_like_tiff(path: Path) -> bool:

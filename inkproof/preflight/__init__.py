@@ -187,7 +187,8 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
     if not inputs:
         raise InputError("no job given")
     options_files = [press, display, rules, *inks]  # -o must not overwrite any of these (nor a job)
-    many = len(inputs) > 1 or Path(inputs[0]).is_dir() or any(c in inputs[0] for c in "*?[")
+    many = len(inputs) > 1 or (Path(inputs[0]).is_dir() and not _one_plate_set(inputs[0])) \
+        or any(c in inputs[0] for c in "*?[")
     if not many:
         if fmt == "html" and output is None:
             raise InputError("--format html needs -o FILE.html")
@@ -239,6 +240,15 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
     print(f"{len(rows)} job(s): {counts['pass']} pass, {counts['warnings']} warnings only, {counts['fail']} with "
           f"errors, {counts['error']} unreadable" + (f" (reports in {out_dir})" if out_dir else ""), file=stdout)
     return max((r["exit_code"] for r in rows), key=lambda c: _RANK.get(c, 3))
+
+
+def _one_plate_set(path: str) -> bool:
+    """A folder holding one plate set is one job (``inkproof.io.tiff.plate_set_files``)."""
+    from inkproof.io.tiff import plate_set_files
+    try:
+        return bool(plate_set_files(path))
+    except InputError:
+        return False  # several sets: each is a job of the folder
 
 
 def schema_path() -> Path:
