@@ -53,7 +53,7 @@ from inkproof import __version__
 from inkproof.cli import ExitStatus
 from inkproof.errors import InkproofError, InputError, OutputError, one_line
 
-JOB_SUFFIXES = (".tif", ".tiff", ".pdf")
+JOB_SUFFIXES = (".tif", ".tiff", ".pdf", ".psd", ".psb")
 SUMMARY_FIELDS = ("file", "page", "status", "error", "inks", "time_s", "output", "bytes", "sha256")
 #: ok: proofed and verified; skipped: up to date; error: see the row's error; cancelled: not done
 #: (the batch was stopped).

@@ -202,6 +202,7 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     warnings = _reader_warnings(job.notes)
     if warnings:
         extra["warnings"] = warnings
+    extra.update(_rgb_input(job.notes))
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
                      setup.eye_mm, setup.eye_source, tuple(warnings))
@@ -223,6 +224,13 @@ def _whole_page(job_path: str | Path, opts: dict):
                    memory_mb=_pdf_memory(opts), press=str(opts["press"]))
     static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
     return job, static, view_setup(opts, face_size=render.face_size_for(static.gloss))
+
+
+def _rgb_input(notes) -> dict:
+    """``{"rgb_input": how}`` for a job that was RGB (``inkproof.io.rgb``: converted to the press on
+    reading), recorded in the proof's settings; ``{}`` otherwise."""
+    from inkproof.io.rgb import RGB_NOTE
+    return next(({"rgb_input": n} for n in notes if n.startswith(RGB_NOTE)), {})
 
 
 def _pdf_memory(opts: dict) -> float | None:

@@ -15,6 +15,8 @@ requests read from stdin, one JSON object per line, each with one JSON line on s
 * ``{"op": "images", "page": N}`` — every image placement on page N (``pymupdf.Page.get_image_info``
   without hashes: the placements are read from the content stream, no image is decoded) →
   ``{"images": [[xref, width, height, [x0, y0, x1, y1]], ...], "warnings": [...]}``.
+* ``{"op": "rgb", "page": N}`` — the RGB content of page N (``_rgb_uses``) → ``{"rgb": [[what,
+  [x0, y0, x1, y1] or null], ...], "warnings": [...]}``.
 
 A failure is ``{"error": "one line", "kind": "memory" | "mupdf"}`` and the worker exits. The parent
 bounds the time (it kills the worker when its deadline passes); the memory limit makes MuPDF's
@@ -105,6 +107,63 @@ def _xref(sizes: list[tuple[int, int, int]], width: int, height: int) -> int:
     return found[0] if len(found) == 1 else 0
 
 
+_RGB_SPACES = ("DeviceRGB", "CalRGB")
+_OPERATOR = r"(?<![^\s\]\)>])"  # an operator starts after whitespace or a delimiter
+
+
+def _space_is_rgb(pdoc, kind: str, value: str) -> str | None:
+    """The RGB family of a colour-space object (``xref_get_key`` kind and text), or None: DeviceRGB,
+    CalRGB, ICCBased with N 3 (an RGB profile; Lab is its own family), Indexed over one of these."""
+    if kind == "xref":
+        value = pdoc.xref_object(int(value.split()[0]), compressed=True)
+    text = value.strip()
+    for name in _RGB_SPACES:
+        if text.startswith(("/" + name, "[/" + name)):
+            return name
+    icc = re.match(r"\[\s*/ICCBased\s+(\d+)\s+0\s+R", text)
+    if icc:
+        _, n = pdoc.xref_get_key(int(icc[1]), "N")
+        return "ICCBased RGB" if n.strip() == "3" else None
+    indexed = re.match(r"\[\s*/Indexed\s*(/\w+|\d+\s+0\s+R|\[[^\]]*\])", text)
+    if indexed:
+        base = indexed[1]
+        return _space_is_rgb(pdoc, "xref" if base[0].isdigit() else "array", base)
+    return None
+
+
+def _rgb_uses(pdoc, pg) -> list:
+    """Where page ``pg`` paints in RGB: images in an RGB colour space (with their placement), the
+    DeviceRGB operators ``rg``/``RG`` and the RGB colour spaces ``cs``/``CS`` select, in the page's
+    content and in each form XObject it draws (with the form's bounding box). Read from the page's
+    resources and content streams; nothing is drawn or decoded beyond the streams themselves."""
+    found = []
+    for info in pg.get_image_info():
+        name = str(info.get("cs-name") or "")
+        if "RGB" in name:
+            found.append([f"image {info['width']}×{info['height']} px in {name}", list(info["bbox"])])
+    holders = [(pg.xref, [x for x in pg.get_contents()], "the page content", None)]
+    for xref, name, _, bbox in pg.get_xobjects():
+        holders.append((xref, [xref], f"form XObject /{name}", list(bbox)))
+    for owner, streams, where, bbox in holders:
+        text = b"".join(pdoc.xref_stream(x) or b"" for x in streams).decode("latin-1")
+        ops = len(re.findall(_OPERATOR + r"(?:rg|RG)(?=[\s/\[(<]|$)", text))
+        if ops:
+            found.append([f"DeviceRGB colour ({ops} rg/RG operator{'s' if ops > 1 else ''}) in {where}", bbox])
+        kind, spaces = pdoc.xref_get_key(owner, "Resources/ColorSpace")
+        if kind == "xref":
+            spaces = pdoc.xref_object(int(spaces.split()[0]), compressed=True)
+        used = set(re.findall(r"/([^\s/\[\]()<>{}%]+)\s+(?:cs|CS)(?=[\s/\[(<]|$)", text))
+        for name in sorted(used):
+            if name in _RGB_SPACES:
+                found.append([f"{name} colour (/{name} cs) in {where}", bbox])
+                continue
+            family = _space_is_rgb(pdoc, *pdoc.xref_get_key(owner, f"Resources/ColorSpace/{name}")) \
+                if f"/{name}" in (spaces or "") else None
+            if family:
+                found.append([f"{family} colour space /{name} used in {where}", bbox])
+    return found
+
+
 def main(argv: list[str]) -> int:
     path, limit = argv[1], int(argv[2])
     out = sys.stdout.buffer
@@ -140,6 +199,11 @@ def main(argv: list[str]) -> int:
                           list(i["bbox"])] for i in pg.get_image_info()]
                 pdoc.close()
                 _send(out, {"images": found, "warnings": _warnings(tools)})
+            elif op == "rgb":
+                pdoc = pymupdf.Document(path)
+                found = _rgb_uses(pdoc, pdoc[int(req["page"]) - 1])
+                pdoc.close()
+                _send(out, {"rgb": found, "warnings": _warnings(tools)})
             else:
                 raise ValueError(f"unknown request {op!r}")
     except (mupdf.FzErrorBase, pymupdf.FileDataError, MemoryError) as e:

@@ -1341,6 +1341,49 @@ def placed_images(path: str | Path, page: int = 1, *, box: Box = "trim", timeout
     measured, not drawn. ``xref`` is 0 when several images on the page share the pixel size.
     Raises ``InputError`` for an unreadable PDF or a bad page.
     """
+    reply, origin = _worker_page_request(path, page, box, timeout, memory_mb, "images")
+    out = []
+    for xref, width, height, (x0, y0, x1, y1) in reply["images"]:
+        if not (x1 > x0 and y1 > y0):
+            continue
+        dpi = min(width / ((x1 - x0) / 72.0), height / ((y1 - y0) / 72.0))
+        out.append(PlacedImage(xref, width, height, _bbox_mm((x0, y0, x1, y1), origin), float(dpi)))
+    return out
+
+
+def _bbox_mm(bbox, origin: tuple[float, float]) -> tuple[float, float, float, float]:
+    """A PDF-point rectangle (y down, as MuPDF gives it) in mm from the shown box's top-left corner."""
+    mm = 25.4 / 72.0
+    x0, y0, x1, y1 = bbox
+    return tuple(round(v, 3) for v in ((x0 - origin[0]) * mm, (y0 - origin[1]) * mm,
+                                       (x1 - origin[0]) * mm, (y1 - origin[1]) * mm))
+
+
+@dataclass(frozen=True)
+class RgbUse:
+    """RGB content on a PDF page: what it is and where (mm from the shown box's top-left corner, y
+    down; None when it is the page's content as a whole)."""
+
+    what: str
+    bbox_mm: tuple[float, float, float, float] | None
+
+
+def rgb_content(path: str | Path, page: int = 1, *, box: Box = "trim", timeout: float = PDF_TIMEOUT_S,
+                memory_mb: float = MUPDF_MEMORY_MB) -> list[RgbUse]:
+    """Every use of RGB colour on ``page`` (1-based), found from the page's resources and content
+    streams in the MuPDF worker (``_mupdf_worker._rgb_uses``): images whose colour space is RGB
+    (DeviceRGB, CalRGB, ICCBased with N = 3, Indexed over one), the DeviceRGB operators ``rg``/``RG``,
+    and RGB colour spaces selected with ``cs``/``CS``, in the page and in the form XObjects it draws.
+    A print job should carry none (ISO 15930-1, PDF/X-1a: "all colour shall be CMYK, grey or spot";
+    in PDF/X-3/-4 RGB is allowed only with the output intent to convert it). Raises ``InputError`` for
+    an unreadable PDF or a bad page."""
+    reply, origin = _worker_page_request(path, page, box, timeout, memory_mb, "rgb")
+    return [RgbUse(what, None if bbox is None else _bbox_mm(bbox, origin)) for what, bbox in reply["rgb"]]
+
+
+def _worker_page_request(path, page: int, box: Box, timeout: float, memory_mb: float, op: str):
+    """The MuPDF worker's reply to ``{"op": op, "page": page}`` and the shown box's top-left corner in
+    points (what page coordinates are measured from)."""
     path = Path(path)
     _check_file(path)
     _mupdf()
@@ -1364,15 +1407,7 @@ def placed_images(path: str | Path, page: int = 1, *, box: Box = "trim", timeout
     worker = _MupdfWorker(path, timeout, memory_mb)
     try:
         worker.start_page(page)
-        reply, _ = worker.request({"op": "images", "page": page})
+        reply, _ = worker.request({"op": op, "page": page})
     finally:
         worker.close()
-    out = []
-    mm = 25.4 / 72.0
-    for xref, width, height, (x0, y0, x1, y1) in reply["images"]:
-        if not (x1 > x0 and y1 > y0):
-            continue
-        dpi = min(width / ((x1 - x0) / 72.0), height / ((y1 - y0) / 72.0))
-        bbox = ((x0 - origin[0]) * mm, (y0 - origin[1]) * mm, (x1 - origin[0]) * mm, (y1 - origin[1]) * mm)
-        out.append(PlacedImage(xref, width, height, tuple(round(v, 3) for v in bbox), float(dpi)))
-    return out
+    return reply, origin

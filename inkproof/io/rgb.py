@@ -22,8 +22,10 @@ import numpy as np
 from inkproof.errors import InputError
 from inkproof.job import PROCESS_INKS, Job, Separation
 
-__all__ = ["RGB_SUFFIXES", "read_rgb_image", "rgb_job"]
+__all__ = ["RGB_NOTE", "RGB_SUFFIXES", "read_rgb_image", "rgb_job"]
 
+#: How the note of a converted RGB job starts (preflight flags it, the proof records it).
+RGB_NOTE = "RGB job: "
 #: Files read as RGB images (besides RGB TIFFs and PSDs, which are recognised by content).
 RGB_SUFFIXES = (".png", ".jpg", ".jpeg")
 _DEFAULT_PRESS = "FOGRA39"
@@ -62,7 +64,7 @@ def rgb_job(rgb_encoded: np.ndarray, dpi: tuple[float, float], source: Path, icc
         if isinstance(e, ProfileError):
             raise ProfileError(str(e), source) from None
         raise
-    notes.insert(0, f"RGB job: converted to the press ({target.name}) from {origin}, "
+    notes.insert(0, f"{RGB_NOTE}converted to the press ({target.name}) from {origin}, "
                     f"{icc.RGB_TO_PRESS_INTENT}, as a RIP would; proofed as that CMYK")
     seps = tuple(Separation(ink, np.ascontiguousarray(cmyk[..., i])) for i, ink in enumerate(PROCESS_INKS))
     return Job(seps, dpi, source, None, None, tuple(notes))

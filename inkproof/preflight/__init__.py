@@ -82,7 +82,7 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
     if pdf:
         jobs = read_pdf_samples(path, dpi=float(dpi or rules["check-dpi"]))  # uint8: a quarter of float32
     else:
-        jobs = [read_job(path, dpi=dpi)]
+        jobs = [read_job(path, dpi=dpi, press=press)]
     pages = [check_page(j, rules=rules, library=library, press=press, display=display, page=i + 1, is_pdf=pdf)
              for i, j in enumerate(jobs)]
     report = build_report(path, pages, rules=rules, press=press, display=display, library=library, is_pdf=pdf)

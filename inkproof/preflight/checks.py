@@ -212,6 +212,37 @@ def _placed_image_findings(job: Job, page: int, rules: dict, sev: dict, dpi) -> 
     return out
 
 
+def _rgb_findings(job, page: int, sev: dict, is_pdf: bool) -> list[Finding]:
+    """RGB in a print job: each RGB image, operator or colour space of a PDF page (``io.pdf.rgb_content``,
+    with where it is), or a raster job that was RGB (converted to the press on reading, ``io.rgb``)."""
+    from pathlib import Path
+
+    from inkproof.io.rgb import RGB_NOTE
+
+    if not is_pdf:
+        return [Finding("rgb-content", sev["rgb-content"], f"RGB in a print job: the whole image is RGB; {n}",
+                        page, []) for n in job.notes if n.startswith(RGB_NOTE)]
+    if not Path(job.source).is_file():
+        return []
+    from inkproof.io.pdf import rgb_content
+
+    h, w = job.shape
+    px_per_mm = (job.dpi[0] / 25.4, job.dpi[1] / 25.4)
+    out = []
+    for use in rgb_content(job.source, page):
+        region, area = None, None
+        if use.bbox_mm is not None:
+            x0, y0, x1, y1 = use.bbox_mm
+            region = [max(0, int(x0 * px_per_mm[0])), max(0, int(y0 * px_per_mm[1])),
+                      min(w, int(np.ceil(x1 * px_per_mm[0]))), min(h, int(np.ceil(y1 * px_per_mm[1])))]
+            area = max(0.0, x1 - x0) * max(0.0, y1 - y0)
+        out.append(Finding("rgb-content", sev["rgb-content"], f"RGB in a print job: {use.what} (a RIP converts "
+                           "it to the press with its own settings; convert it to CMYK or spot first)", page, [],
+                           area_mm2=area, bbox_mm=None if use.bbox_mm is None else [max(0.0, v) for v in use.bbox_mm],
+                           region_px=region))
+    return out
+
+
 def _spatial(fid, severity, message, mask, dpi, page, inks, **kw) -> Finding:
     """A finding with where it lies; its mask is kept for the HTML heatmap, which draws warnings and
     errors only (an info finding's page-sized mask would be memory for nothing)."""
@@ -509,6 +540,7 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
                                 f"{rules['min-dpi']:g} dpi", page, [], value=min(dpi), limit=rules["min-dpi"]))
 
     # colour management
+    findings.extend(_rgb_findings(job, page, sev, is_pdf))
     if is_pdf and job.icc_profile is None:
         findings.append(Finding("output-intent", sev["output-intent"], "the PDF has no output intent: the "
                                 "printing condition it was made for is not stated (PDF/X requires one)", page))

@@ -63,6 +63,7 @@ DEFAULT_SEVERITY = {
     "output-intent": "warning",
     "profile-mismatch": "warning",
     "display-gamut": "warning",
+    "rgb-content": "warning",
 }
 
 
