@@ -40,7 +40,7 @@ PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
     "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
     "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
-    "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "bloom": 0.5,  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
+    "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "bloom": 0.5, "rgb": "press",  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
 }
 
 
@@ -120,6 +120,10 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     c.add_argument("--inks", action="append", default=S, metavar="FILE", help="extra ink library (TOML); repeatable")
     c.add_argument("--spot-names", type=_names, default=S, metavar="A,B",
                    help="names of a TIFF's spot channels when the file does not carry them")
+    c.add_argument("--rgb", choices=["press", "display"], default=S,
+                   help="RGB jobs (PNG, JPEG, RGB TIFF/PSD): press (default) converts them to the --press CMYK "
+                        "through their profile, as a RIP would, and proofs that; display shows them straight on "
+                        "the display, not as printed")
     c.add_argument("--normal-map", default=S, metavar="FILE", help="tangent-space normal map (PNG/TIFF) for relief")
     j = p.add_argument_group("PDF and screened plates")
     j.add_argument("--dpi", type=float, default=S, help="raster resolution of a PDF / proof resolution of 1-bit plates (300)")

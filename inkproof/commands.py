@@ -171,6 +171,10 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     from inkproof import stream
 
     extra = dict(extra or {})
+    if opts.get("rgb", "press") == "display":
+        shown = _rgb_on_display(job_path, output, opts, extra)
+        if shown is not None:
+            return shown
     if opts["stream"] != "never":
         if opts["normal_map"]:
             _check_whole_page(opts)
@@ -224,6 +228,25 @@ def _whole_page(job_path: str | Path, opts: dict):
                    memory_mb=_pdf_memory(opts), press=str(opts["press"]))
     static = render.prepare(job, render_settings(opts), normals=read_normal_map(opts["normal_map"], job.shape))
     return job, static, view_setup(opts, face_size=render.face_size_for(static.gloss))
+
+
+def _rgb_on_display(job_path, output, opts: dict, extra: dict) -> PageProof | None:
+    """``--rgb display``: an RGB job shown straight on the display (``inkproof.io.rgb.rgb_to_display``),
+    written with the settings saying so; None when the job is not RGB (it is proofed as usual)."""
+    from inkproof import __version__
+    from inkproof.color.icc import display_profile
+    from inkproof.io.rgb import rgb_source, rgb_to_display
+    from inkproof.output import write_image
+
+    image = rgb_source(job_path)
+    if image is None:
+        return None
+    encoded, how = rgb_to_display(image, opts["display"])
+    settings = {"inkproof": __version__, "job": str(image.source), "separations": [], "display": opts["display"],
+                "rgb_input": how, "bits": int(opts["bits"]), "dpi": list(image.dpi), **extra}
+    write_image(output, encoded, icc_profile=display_profile(opts["display"]).data, settings=settings,
+                bits=int(opts["bits"]), dpi=image.dpi)
+    return PageProof(encoded.shape[:2], ("RGB",), 0.0, None, (0.0, 0.0, 0.0), "none (--rgb display)")
 
 
 def _rgb_input(notes) -> dict:

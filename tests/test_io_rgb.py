@@ -160,3 +160,27 @@ class TestPdfPreflight:
         code, out, err = run("preflight", str(swatch_png(tmp_path / "s.png", SAMPLES)), "--format", "json")
         (finding,) = [f for f in json.loads(out)["findings"] if f["id"] == "rgb-content"]
         assert "the whole image is RGB" in finding["message"]
+
+
+class TestStraightToTheDisplay:
+    def test_rgb_display_shows_the_file_as_a_colour_managed_viewer_does(self, tmp_path):
+        """sRGB codes on an sRGB display come back as they are (LittleCMS, 8 bits: within a code);
+        the press path would not (paper white and the press gamut change them)."""
+        from inkproof.output import read_settings
+
+        job = swatch_png(tmp_path / "s.png", SAMPLES)
+        out = tmp_path / "display.png"
+        code, text, err = run("proof", str(job), "--rgb", "display", "-o", str(out))
+        assert code == 0, err
+        shown = np.asarray(Image.open(out), np.int16)[0]
+        assert np.abs(shown - np.rint(SAMPLES * 255)).max() <= 1
+        settings = read_settings(out)
+        assert settings["rgb_input"].startswith("RGB job: shown straight on the display (sRGB) from sRGB")
+        code, text, err = run("proof", str(job), "--env", "studio", "--cube-size", "16", "-o", str(tmp_path / "p.png"))
+        printed = np.asarray(Image.open(tmp_path / "p.png"), np.int16)[0]
+        assert np.abs(printed - np.rint(SAMPLES * 255)).max() > 3
+
+    def test_rgb_display_leaves_cmyk_jobs_to_the_press(self, tmp_path, examples_dir):
+        code, text, err = run("proof", str(examples_dir / "card.tif"), "--rgb", "display", "--env", "studio",
+                              "--cube-size", "16", "-o", str(tmp_path / "card.png"))
+        assert code == 0 and "inks Cyan, Magenta, Yellow, Black, Gold" in text, err

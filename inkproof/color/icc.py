@@ -309,6 +309,31 @@ def _rgb_to_cmyk_transform(source: bytes | None, press: Profile):
                                    flags=ImageCms.Flags.BLACKPOINTCOMPENSATION)
 
 
+@lru_cache(maxsize=8)
+def _rgb_to_display_transform(source: bytes | None, display: Profile):
+    src = ImageCms.createProfile("sRGB") if source is None else ImageCms.ImageCmsProfile(io.BytesIO(source))
+    return ImageCms.buildTransform(src, display.cms, "RGB", "RGB", renderingIntent=ImageCms.Intent.RELATIVE_COLORIMETRIC)
+
+
+def rgb_to_display_rgb(rgb_encoded: np.ndarray, display: Profile, *, source_profile: bytes | None = None) -> np.ndarray:
+    """Encoded RGB in ``source_profile`` (None = sRGB) → the display's encoded RGB, H×W×3 float32 in
+    [0, 1], relative colorimetric through LittleCMS at 8 bits per channel (what a colour-managed
+    viewer shows). Raises ProfileError when LittleCMS cannot build the transform."""
+    try:
+        transform = _rgb_to_display_transform(source_profile, display)
+    except (OSError, ImageCms.PyCMSError, ValueError) as e:
+        raise ProfileError(f"LittleCMS cannot convert this RGB profile to the display {display.name} ({e})") from None
+    return _apply_8bit(rgb_encoded, transform, 3)
+
+
+def _apply_8bit(rgb_encoded: np.ndarray, transform, channels_out: int) -> np.ndarray:
+    """A LittleCMS RGB transform on H×W×3 [0, 1] values, quantised to 8 bits each way."""
+    codes = np.clip(np.rint(np.asarray(rgb_encoded, np.float32) * 255.0), 0, 255).astype(np.uint8)
+    image = Image.fromarray(np.ascontiguousarray(codes), "RGB")
+    out = np.asarray(ImageCms.applyTransform(image, transform), np.uint8)
+    return (out.astype(np.float32) * np.float32(1.0 / 255.0)).reshape(*codes.shape[:2], channels_out)
+
+
 def profile_space(data: bytes) -> str | None:
     """The colour space of an ICC profile given as bytes (``"RGB"``, ``"CMYK"``, ``"GRAY"`` …), or None
     when LittleCMS cannot read it."""
@@ -327,7 +352,4 @@ def rgb_to_press_cmyk(rgb_encoded: np.ndarray, press: Profile, *, source_profile
         transform = _rgb_to_cmyk_transform(source_profile, press)
     except (OSError, ImageCms.PyCMSError, ValueError) as e:
         raise ProfileError(f"LittleCMS cannot convert this RGB profile to {press.name} ({e})") from None
-    codes = np.clip(np.rint(np.asarray(rgb_encoded, np.float32) * 255.0), 0, 255).astype(np.uint8)
-    image = Image.fromarray(np.ascontiguousarray(codes), "RGB")
-    cmyk = np.asarray(ImageCms.applyTransform(image, transform), np.uint8)
-    return (cmyk.astype(np.float32) * np.float32(1.0 / 255.0)).reshape(*codes.shape[:2], 4)
+    return _apply_8bit(rgb_encoded, transform, 4)

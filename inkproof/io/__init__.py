@@ -31,7 +31,7 @@ from inkproof.errors import InputError
 from inkproof.io.descreen import find_screened_plates, is_screened_plate, read_screened_plates
 from inkproof.io.pdf import Box, Engine, read_pdf
 from inkproof.io.psd import looks_like_psd, read_psd
-from inkproof.io.rgb import read_rgb_image
+from inkproof.io.rgb import IMAGE_MAGIC, RGB_PHOTOMETRIC, read_rgb_image
 from inkproof.io.tiff import (SpotPolarity, find_plates, looks_like_tiff, plate_ink_name, plate_set_files,
                               read_plates, read_tiff, tiff_layout)
 from inkproof.job import Job
@@ -41,8 +41,6 @@ __all__ = ["read_job", "read_pdf", "read_plates", "read_psd", "read_rgb_image", 
 
 _SEPARATED = 5
 _GREY = (0, 1)
-_RGB = (2, 6)  # RGB, YCbCr (JPEG-in-TIFF)
-_IMAGE_MAGIC = (b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff")  # PNG, JPEG
 
 
 def _proof_dpi(dpi: float | None) -> dict:
@@ -94,14 +92,14 @@ def read_job(path: str | Path, *, spot_names: Sequence[str] | None = None,
             if not looks_like_psd(head):
                 raise InputError(f"damaged Photoshop document (version {head[4:6]!r})", path)
             return _own_resolution(read_psd(path, spot_names=spot_names, rgb_options={"press": press}), dpi)
-        if head.startswith(_IMAGE_MAGIC):
+        if head.startswith(IMAGE_MAGIC):
             return _own_resolution(read_rgb_image(path, press=press), dpi)
         kind = "empty file" if not head else f"starts with {head[:4]!r}"
         if path.suffix.lower() in (".tif", ".tiff"):
             raise InputError(f"not a TIFF file ({kind})", path)
         raise InputError(f"not a job file: neither PDF, TIFF, PSD, PNG nor JPEG ({kind})", path)
     photometric, samples = tiff_layout(path)
-    if photometric in _RGB:
+    if photometric in RGB_PHOTOMETRIC:
         return _own_resolution(read_rgb_image(path, press=press), dpi)
     if photometric in _GREY and samples == 1 and plate_ink_name(path) is not None:
         if is_screened_plate(path):

@@ -45,7 +45,7 @@ from inkproof.io import photoshop
 from inkproof.io import tiff as tiffio
 from inkproof.job import PROCESS_INKS, Job, Separation
 
-__all__ = ["looks_like_psd", "read_psd"]
+__all__ = ["looks_like_psd", "read_psd", "read_psd_image"]
 
 _SIGNATURE = b"8BPS"
 _HEADER = struct.Struct(">4sH6sHIIHH")  # signature, version, reserved, channels, height, width, depth, mode
@@ -166,7 +166,23 @@ def read_psd(path: str | Path, *, spot_names: Sequence[str] | None = None,
     mode or depth (saying what to do), a spot channel with no name (pass --spot-names), two
     separations of one name.
     """
-    path = Path(path)
+    from inkproof.io.rgb import RgbImage, rgb_job
+
+    read = _read(Path(path), spot_names)
+    return rgb_job(read, **(rgb_options or {})) if isinstance(read, RgbImage) else read
+
+
+def read_psd_image(path: str | Path):
+    """An RGB document's flattened image as stored (an ``inkproof.io.rgb.RgbImage``), or None for
+    any other mode; raises what ``read_psd`` raises."""
+    from inkproof.io.rgb import RgbImage
+
+    read = _read(Path(path), None)
+    return read if isinstance(read, RgbImage) else None
+
+
+def _read(path: Path, spot_names):
+    """``read_psd``'s work: a ``Job``, or for an RGB document its ``RgbImage``."""
     (_, version, _, channels, height, width, depth, mode), raw_resources = _sections(path)
     notes: list[str] = []
     try:
@@ -186,11 +202,11 @@ def read_psd(path: str | Path, *, spot_names: Sequence[str] | None = None,
     maxval = float(2 ** depth - 1)
     kind = "PSB" if version == 2 else "PSD"
     if mode == _RGB:
-        from inkproof.io.rgb import rgb_job
+        from inkproof.io.rgb import RgbImage
         if channels > 3:
             notes.append(f"{channels - 3} extra channel(s) of an RGB document ignored (an RGB job has no spot plates)")
         rgb = np.stack([p.astype(np.float32) / np.float32(maxval) for p in planes[:3]], axis=-1)
-        return rgb_job(rgb, dpi, path, icc, icc_description, notes=notes, **(rgb_options or {}))
+        return RgbImage(rgb, dpi, path, icc, icc_description, tuple(notes))
     if mode == _MULTICHANNEL:
         separations = _multichannel(planes, maxval, resources, spot_names, notes, path)
     else:
