@@ -603,7 +603,8 @@ def read_view_job(job_path, opts: dict, *, view_dpi: float = VIEW_DPI) -> Job:
     contone = path.is_file() and path.suffix.lower() in (".tif", ".tiff")
     job = read_job(path, spot_names=opts.get("spot_names"), page=int(opts.get("page") or 1),
                    dpi=None if contone else float(view_dpi), pdf_engine=opts.get("pdf_engine") or "mupdf",
-                   box=opts.get("box") or "trim", timeout=float(opts.get("gs_timeout") or 300.0))
+                   box=opts.get("box") or "trim", timeout=float(opts.get("gs_timeout") or 300.0),
+                   press=str(opts.get("press") or "FOGRA39"))  # an RGB job is converted to the proof's press
     return resample_job(job, view_dpi=view_dpi)
 
 
