@@ -161,3 +161,24 @@ class TestCommands:
 
         job = read_view_job(plates.parent, {}, view_dpi=150)
         assert job.names == PROCESS_INKS + ("Gold",)
+
+
+def test_batch_reproofs_a_plate_set_when_a_plate_changes(tmp_path, card):
+    import os
+
+    folder = tmp_path / "p"
+    write_plate_set(folder, card, composite=False)
+    args = ("batch", str(folder), "-o", str(tmp_path / "out"), "--env", "studio", "--cube-size", "16", "--jobs", "1")
+    assert run(*args)[0] == 0
+    assert "0 proofed, 1 up to date" in run(*args)[1]
+    gold = folder / "job(Gold).tif"
+    st = gold.stat()
+    os.utime(gold, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the RIP wrote the plate again
+    assert "1 proofed" in run(*args)[1]
+
+
+def test_stream_always_proofs_the_plate_folder_in_bands(plates, tmp_path):
+    code, out, err = run("proof", str(plates.parent), "--stream", "always", "--env", "studio", "--cube-size", "16",
+                         "-o", str(tmp_path / "p.png"))
+    assert code == 0, err
+    assert re.search(r" in \d+ bands?, inks Cyan, Magenta, Yellow, Black, Gold", out)
