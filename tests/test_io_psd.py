@@ -35,17 +35,20 @@ def resolution(dpi: float) -> bytes:
 
 
 def write_psd(path: Path, stored: np.ndarray, *, mode: str = "CMYK", resources: bytes = b"",
-              version: int = 1, depth: int | None = None) -> Path:
+              version: int = 1, depth: int | None = None, compression: int = 0) -> Path:
     """A flat PSD (version 1) or PSB (version 2): header, empty colour-mode data, ``resources``, an
-    empty layer-and-mask section, raw (compression 0) planar image data of ``stored`` (C × H × W
-    uint8/uint16, the values as Photoshop stores them: 0 = solid ink)."""
+    empty layer-and-mask section, planar image data of ``stored`` (C × H × W uint8/uint16, the values
+    as Photoshop stores them: 0 = solid ink), raw (``compression`` 0) or deflated (2, ZIP)."""
     c, h, w = stored.shape
     depth = depth or (16 if stored.dtype == np.uint16 else 8)
     header = b"8BPS" + struct.pack(">H", version) + bytes(6) + struct.pack(">HIIHH", c, h, w, depth, MODES[mode])
     layers = struct.pack(">I" if version == 1 else ">Q", 0)
     pixels = stored.astype(">u2" if depth == 16 else np.uint8).tobytes()
+    if compression == 2:
+        import zlib
+        pixels = zlib.compress(pixels)
     path.write_bytes(header + struct.pack(">I", 0) + struct.pack(">I", len(resources)) + resources
-                     + layers + struct.pack(">H", 0) + pixels)
+                     + layers + struct.pack(">H", compression) + pixels)
     return path
 
 
@@ -153,9 +156,30 @@ class TestDamage:
         path = gold_psd(tmp_path / "cut.psd", planes)
         data = path.read_bytes()
         path.write_bytes(data[:-500])
-        with pytest.raises(InputError, match=r"cut\.psd: truncated or damaged Photoshop document") as e:
+        with pytest.raises(InputError, match=r"cut\.psd: truncated Photoshop document \(image data") as e:
             read_job(path)
         assert "\n" not in str(e.value)
+
+    @pytest.mark.parametrize("keep", [0.3, 0.999])
+    def test_cut_short_rle_document_is_refused_not_padded_with_ink(self, tmp_path, keep):
+        """psd-tools pads a cut-short RLE section; read as it is, the lost rows would be solid ink."""
+        data = (DATA / "cmyk-spot.psd").read_bytes()
+        path = tmp_path / "cut.psd"
+        path.write_bytes(data[: int(len(data) * keep)])
+        with pytest.raises(InputError, match=r"cut\.psd: truncated Photoshop document"):
+            read_job(path)
+
+    def test_zip_document_reads_and_a_damaged_one_is_one_line(self, tmp_path, planes, capfd):
+        good = write_psd(tmp_path / "zip.psd", planes, compression=2)
+        np.testing.assert_allclose(read_job(good, spot_names=["Gold", "Mask"]).coverage("Gold"),
+                                   1 - planes[4] / 65535.0, atol=1e-6)
+        data = bytearray(good.read_bytes())
+        data[-40:-20] = bytes(20)  # the deflate stream's end overwritten
+        bad = tmp_path / "bad.psd"
+        bad.write_bytes(bytes(data))
+        with pytest.raises(InputError, match=r"bad\.psd: truncated or damaged Photoshop document \(PSDDecomp"):
+            read_job(bad, spot_names=["Gold", "Mask"])
+        assert capfd.readouterr().err == ""  # psd-tools' own complaint is not printed
 
     def test_truncated_header(self, tmp_path):
         path = tmp_path / "h.psd"

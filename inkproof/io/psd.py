@@ -34,6 +34,7 @@ PSB File Compatibility" off: resource 1057 says the image data is not the compos
 
 from __future__ import annotations
 
+import logging
 import struct
 from collections.abc import Sequence
 from pathlib import Path
@@ -78,8 +79,10 @@ def _sections(path: Path) -> tuple[tuple, bytes]:
             if len(head) < _HEADER.size:
                 raise InputError(f"truncated Photoshop document ({len(head)} bytes of header)", path)
             fields = _HEADER.unpack(head)
-            (n_mode,) = struct.unpack(">I", f.read(4) or b"\xff\xff\xff\xff")
-            f.seek(n_mode, 1)
+            raw = f.read(4)
+            if len(raw) < 4:
+                raise InputError("truncated Photoshop document (no colour mode data section)", path)
+            f.seek(struct.unpack(">I", raw)[0], 1)
             raw = f.read(4)
             if len(raw) < 4:
                 raise InputError("truncated Photoshop document (no image resources section)", path)
@@ -131,24 +134,65 @@ def _planes(path: Path, channels: int, height: int, width: int, depth: int) -> t
         from psd_tools.api.utils import get_transparency_index
     except ImportError as e:  # pragma: no cover - a dependency
         raise InputError(f"psd-tools is not installed ({e}); pip install psd-tools", path) from None
+    import warnings
+
+    from psd_tools.compression import PSDDecompressionWarning
+    logger = logging.getLogger("psd_tools")
+    quiet, propagate = logging.NullHandler(), logger.propagate
+    logger.addHandler(quiet)
+    logger.propagate = False  # its complaints become this reader's one-line error, not stderr
     try:
-        psd = PSDImage.open(path)
-        if not psd.has_preview():
-            raise InputError("was saved without a flattened image (\"Maximize PSD and PSB File "
-                             "Compatibility\" off); save it again with it on", path)
-        record = psd._record  # the parsed file: its image data section is the flattened image
-        data = record.image_data.get_data(record.header, split=False)
-        transparency = get_transparency_index(psd)
+        with warnings.catch_warnings():
+            # psd-tools warns and pads a channel it cannot decompress: here that is a damaged file
+            warnings.simplefilter("error", PSDDecompressionWarning)
+            psd, data, transparency = _decode(PSDImage, get_transparency_index, path)
     except InputError:
         raise
-    except (ValueError, OSError, EOFError, struct.error, IndexError, KeyError, AssertionError) as e:
+    except (ValueError, OSError, EOFError, struct.error, IndexError, KeyError, AssertionError,
+            PSDDecompressionWarning) as e:
         raise InputError(f"truncated or damaged Photoshop document ({type(e).__name__}: "
                          f"{' '.join(str(e).split())[:160]})", path) from None
+    finally:
+        logger.removeHandler(quiet)
+        logger.propagate = propagate
     dtype = np.dtype(">u2") if depth == 16 else np.dtype(np.uint8)
     need = channels * height * width * dtype.itemsize
     if len(data) < need:
         raise InputError(f"truncated Photoshop document (image data {len(data)} bytes, {need} expected)", path)
     return np.frombuffer(data, dtype, channels * height * width).reshape(channels, height, width), transparency
+
+
+def _decode(PSDImage, get_transparency_index, path: Path):
+    """psd-tools' parse of the file: (document, the flattened image's bytes, transparency index)."""
+    psd = PSDImage.open(path)
+    if not psd.has_preview():
+        raise InputError("was saved without a flattened image (\"Maximize PSD and PSB File "
+                         "Compatibility\" off); save it again with it on", path)
+    record = psd._record  # the parsed file: its image data section is the flattened image
+    _check_image_data(record.image_data, record.header, path)
+    data = record.image_data.get_data(record.header, split=False)
+    return psd, data, get_transparency_index(psd)
+
+
+def _check_image_data(image_data, header, path: Path) -> None:
+    """InputError unless the image-data section holds all its bytes: psd-tools pads a short section
+    (raw) or a cut-short RLE channel without a word, which would print the missing rows as solid ink.
+    Raw: channels × rows × row bytes; RLE (PackBits): the table of row byte counts (u16 each, u32 in a
+    PSB; specification, "Image Data Section") and every row it counts."""
+    compressed = image_data.data
+    rows = header.channels * header.height
+    if int(image_data.compression) == 0:
+        need = rows * header.width * (header.depth // 8)
+    elif int(image_data.compression) == 1:
+        size = 2 if header.version == 1 else 4
+        if len(compressed) < rows * size:
+            raise InputError("truncated Photoshop document (the RLE row table is cut short)", path)
+        counts = np.frombuffer(compressed, ">u2" if size == 2 else ">u4", rows)
+        need = rows * size + int(counts.sum(dtype=np.int64))
+    else:
+        return  # ZIP: zlib itself finds a cut-short stream (psd-tools' warning, an error here)
+    if len(compressed) < need:
+        raise InputError(f"truncated Photoshop document (image data {len(compressed)} of {need} bytes)", path)
 
 
 def read_psd(path: str | Path, *, spot_names: Sequence[str] | None = None,
