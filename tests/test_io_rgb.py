@@ -184,3 +184,11 @@ class TestStraightToTheDisplay:
         code, text, err = run("proof", str(examples_dir / "card.tif"), "--rgb", "display", "--env", "studio",
                               "--cube-size", "16", "-o", str(tmp_path / "card.png"))
         assert code == 0 and "inks Cyan, Magenta, Yellow, Black, Gold" in text, err
+
+
+def test_photoshop_rgb_tiff_with_alpha_and_a_mask_is_an_rgb_job(data_dir):
+    """TwelveMonkeys' Photoshop CC 2018 RGB TIFF (RGB + transparency + a mask channel)."""
+    job = read_job(data_dir / "rgb-photoshop-channel-names.tif")
+    assert job.names == PROCESS_INKS and job.shape == (100, 100)
+    assert job.notes[0].startswith("RGB job: converted to the press (FOGRA39)")
+    assert "2 channels after R, G, B (alpha, masks) dropped" in job.notes[1]

@@ -117,6 +117,8 @@ def read_rgb(path: str | Path) -> RgbImage:
     channels = rgb.shape[2]
     if channels in (2, 4):
         notes.append("alpha channel dropped (a print has no transparency)")
+    elif channels > 4:
+        notes.append(f"{channels - 3} channels after R, G, B (alpha, masks) dropped: an RGB job has no spot plates")
     if channels < 3:
         notes.append("grey image: printed through the RGB conversion (equal R, G, B)")
         rgb = np.repeat(rgb[..., :1], 3, axis=2)
