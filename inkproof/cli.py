@@ -40,7 +40,7 @@ PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
     "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
     "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
-    "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "bloom": 0.5,  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
+    "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "bloom": 0.5, "rgb": "press",  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
 }
 
 
@@ -120,6 +120,10 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     c.add_argument("--inks", action="append", default=S, metavar="FILE", help="extra ink library (TOML); repeatable")
     c.add_argument("--spot-names", type=_names, default=S, metavar="A,B",
                    help="names of a TIFF's spot channels when the file does not carry them")
+    c.add_argument("--rgb", choices=["press", "display"], default=S,
+                   help="RGB jobs (PNG, JPEG, RGB TIFF/PSD): press (default) converts them to the --press CMYK "
+                        "through their profile, as a RIP would, and proofs that; display shows them straight on "
+                        "the display, not as printed")
     c.add_argument("--normal-map", default=S, metavar="FILE", help="tangent-space normal map (PNG/TIFF) for relief")
     j = p.add_argument_group("PDF and screened plates")
     j.add_argument("--dpi", type=float, default=S, help="raster resolution of a PDF / proof resolution of 1-bit plates (300)")
@@ -135,8 +139,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="spot-free pixels of a banded proof: link (default; a 25^4 device link, "
                         "dE00 <= 0.18 to the exact chain) or exact (the float chain per pixel)")
     o.add_argument("--stream", choices=["auto", "always", "never"], default=S,
-                   help="proof band by band in bounded memory: auto (default: every CMYK TIFF and PDF page; "
-                        "relief and plate sets whole), always (refuse a job that cannot be banded), never")
+                   help="proof band by band in bounded memory: auto (default: every CMYK TIFF, plate set and "
+                        "PDF page; relief, PSD and RGB images whole), always (refuse a job that cannot be banded), never")
     o.add_argument("--sweep", type=_sweep_count, default=S, metavar="N",
                    help="N views as the head moves left to right: -o .png (animated), .gif or .mp4, "
                         "plus a contact sheet NAME-sheet.png")
@@ -148,7 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p = sub.add_parser("proof", help="render a soft proof of a job")
-    p.add_argument("job", help="job file: PDF, CMYK(+spot) TIFF, a tiffsep plate set, or 1-bit RIP plates (files or folder)")
+    p.add_argument("job", help="job file: PDF, CMYK(+spot) TIFF, PSD/PSB, an RGB image (converted to the press), "
+                               "a tiffsep plate set (a plate, job.tif or the folder), or 1-bit RIP plates")
     p.add_argument("-o", "--output", required=True, help="output .png or .tif")
     p.add_argument("--config", help="TOML file with option defaults")
     p.add_argument("--page", type=int, default=argparse.SUPPRESS, help="PDF page to proof (1-based, default 1)")
