@@ -31,6 +31,7 @@ every page.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import glob
 import hashlib
 import io
@@ -75,27 +76,82 @@ class Row:
     sha256: str = ""
 
 
+def _is_pattern(spec: str) -> bool:
+    return any(c in spec for c in "*?[")
+
+
 def expand_inputs(inputs: list[str]) -> list[Path]:
-    """Files, folders (their job files, not recursive) and globs → sorted unique job paths."""
+    """The command line's inputs → job paths, each job once, in the order named (a folder's files
+    sorted by name). The one place batch and preflight turn inputs into jobs.
+
+    - a file: itself (a missing one too: it becomes an error row, not a usage error);
+    - a folder: its job files (``JOB_SUFFIXES``; not recursive; not tiffsep plates ``NAME(INK).tif``);
+    - a glob with no folder part (``'*.tif'``) named beside one or more folders filters those
+      folders' job files by name: ``batch jobs/ '*.tif'`` is the TIFFs in jobs/ (several such
+      globs: a file matching any of them); without a folder it matches in the current folder;
+    - any other glob (``'jobs/*.tif'``): the files it matches.
+    A file named twice, or by a folder and a glob, is one job (same real path). InputError for a
+    glob that matches nothing."""
+    folders = [spec for spec in inputs if not _is_pattern(spec) and Path(spec).is_dir()]
+    filters = [spec for spec in inputs if _is_pattern(spec) and folders and not Path(spec).parent.parts]
     out: list[Path] = []
     for spec in inputs:
-        if any(c in spec for c in "*?["):
+        if spec in filters:
+            continue
+        if _is_pattern(spec):
             matches = sorted(glob.glob(spec))
             if not matches:
                 raise InputError(f"no file matches {spec!r}")
             out.extend(Path(m) for m in matches if Path(m).is_file())
         elif Path(spec).is_dir():
-            out.extend(sorted(p for p in Path(spec).iterdir()
-                              if p.is_file() and p.suffix.lower() in JOB_SUFFIXES and "(" not in p.name))
+            listed = sorted(p for p in Path(spec).iterdir()
+                            if p.is_file() and p.suffix.lower() in JOB_SUFFIXES and "(" not in p.name)
+            if filters:
+                listed = [p for p in listed if any(fnmatch.fnmatchcase(p.name, f) for f in filters)]
+            out.extend(listed)
         else:
-            out.append(Path(spec))  # missing files become error rows, not a usage error
+            out.append(Path(spec))
+    for f in filters:
+        if not any(fnmatch.fnmatchcase(p.name, f) for p in out):
+            raise InputError(f"no job file in {', '.join(folders)} matches {f!r}")
     seen, unique = set(), []
     for p in out:
-        key = os.path.abspath(p)
+        key = os.path.realpath(p)
         if key not in seen:
             seen.add(key)
             unique.append(p)
     return unique
+
+
+def output_names(files: list[Path]) -> dict[str, str]:
+    """Job path → the output name its proofs take under ``-o``, without suffix (``a/card``; a PDF's
+    pages add ``-pN``). The folder structure of the inputs is mirrored below their deepest common
+    folder (the root): jobs from one folder go straight into ``-o`` as they always did; ``batch
+    jobs2/a jobs2/b`` writes ``-o/a/card.png`` and ``-o/b/card.png``. Two jobs of one folder with one
+    stem (``card.tif``, ``card.pdf``) keep their extension (``card.tif``, ``card.pdf``); any name still
+    shared (case-insensitively) takes ``-2``, ``-3``: no two jobs ever write one file."""
+    if not files:
+        return {}
+    parents = [os.path.dirname(os.path.realpath(f)) for f in files]
+    root = os.path.commonpath(parents)
+    bases = []
+    for f, parent in zip(files, parents):
+        rel = os.path.relpath(parent, root)
+        bases.append((Path(rel) if rel != "." else Path(), f))
+    stems: dict[tuple[str, str], int] = {}
+    for rel, f in bases:
+        key = (str(rel), f.stem.casefold())
+        stems[key] = stems.get(key, 0) + 1
+    names, taken = {}, set()
+    for rel, f in bases:
+        name = f.stem if stems[(str(rel), f.stem.casefold())] == 1 else f.name
+        candidate, n = (rel / name).as_posix(), 1
+        while candidate.casefold() in taken:
+            n += 1
+            candidate = (rel / f"{name}-{n}").as_posix()
+        taken.add(candidate.casefold())
+        names[str(f)] = candidate
+    return names
 
 
 #: Options that may name a file the proof reads besides the job: a file changed in place (a new
@@ -121,8 +177,9 @@ def batch_key(path: Path, opts: dict, library_digest: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def _output_name(path: Path, page: int | None, n_pages: int, suffix: str) -> str:
-    return f"{path.stem}{'' if page is None or n_pages == 1 else f'-p{page}'}{suffix}"
+def _output_name(base: str, page: int | None, n_pages: int, suffix: str) -> str:
+    """``base`` (``output_names``) + ``-pN`` for a page of a PDF of several pages + ``suffix``."""
+    return f"{base}{'' if page is None or n_pages == 1 else f'-p{page}'}{suffix}"
 
 
 def _error_text(path: str, e: BaseException) -> str:
@@ -221,35 +278,45 @@ def _up_to_date(target: Path, key: str, record: dict | None) -> tuple[int, str] 
 
 
 def proof_file(path: str, out_dir: str, staging: str, opts: dict, suffix: str, force: bool,
-               library_digest: str, records: dict | None = None, fault=None) -> list[dict]:
-    """Worker: every page of one job file → proofs in ``out_dir``; returns rows (as dicts). Never
-    raises: any exception is the row's one-line error (a page's, or the file's when it cannot be
-    opened). A page is written into ``staging`` (this worker's folder), read back
-    (``verify_output``) and only then renamed into ``out_dir``: a row is "ok" only for a verified
-    file. ``records``: output name → {bytes, sha256} from the last batch.json. ``fault(path)``: the
-    test hook (``FAULT_ENV``), called after a page is staged."""
+               library_digest: str, records: dict | None = None, fault=None, name: str | None = None) -> list[dict]:
+    """Worker: the selected pages (``opts["pages"]``, default all) of one job file → proofs in
+    ``out_dir``; returns rows (as dicts), one per page, or one for the file when it has no page to
+    proof (cannot be opened, a PDF with no pages, a selection past its end). Never raises: any
+    exception is the row's one-line error; a page's error leaves the other pages proofed. A page is
+    written into ``staging`` (this worker's folder), read back (``verify_output``) and only then
+    renamed into ``out_dir``: a row is "ok" only for a verified file. ``name``: the output base
+    (``output_names``; default the job's stem). ``records``: output name (relative to ``out_dir``)
+    → {bytes, sha256} from the last batch.json. ``fault(path)``: the test hook (``FAULT_ENV``),
+    called after a page is staged."""
     from inkproof import commands
 
     p, out, stage = Path(path), Path(out_dir), Path(staging)
+    base = name or p.stem
     records = records or {}
     t0 = time.perf_counter()
     rows: list[dict] = []
     try:
         key = batch_key(p, opts, library_digest)
+        spec = commands.page_spec(opts)
         if p.suffix.lower() == ".pdf" or _is_pdf(p):
             from inkproof.io.pdf import pdf_page_count
             n = pdf_page_count(p)
-            pages = list(range(1, n + 1))
+            if n == 0:
+                raise InputError("the PDF has no pages", p)
+            pages = commands.select_pages(p, spec)
         else:
+            if spec is not None and p.is_file():
+                commands.select_pages(p, spec)  # a raster job has one page: --pages 2 is its error
             n, pages = 1, [None]
     except Exception as e:  # noqa: BLE001 — every per-file failure is that file's row
         return [asdict(Row(path, None, "error", error=_error_text(path, e), time_s=round(time.perf_counter() - t0, 3)))]
     for page in pages:
         t1 = time.perf_counter()
-        target = out / _output_name(p, page, n, suffix)
+        rel = _output_name(base, page, n, suffix)
+        target = out / rel
         staged = stage / target.name
         try:
-            done = _up_to_date(target, key, records.get(target.name)) if not force else None
+            done = _up_to_date(target, key, records.get(rel)) if not force else None
             if done is not None:
                 rows.append(asdict(Row(path, page, "skipped", output=str(target), bytes=done[0], sha256=done[1])))
                 continue
@@ -259,6 +326,7 @@ def proof_file(path: str, out_dir: str, staging: str, opts: dict, suffix: str, f
             if fault is not None:
                 fault(p)
             size, digest = verify_output(staged, key, name=target, written=True)
+            target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(staged, target)
             rows.append(asdict(Row(path, page, "ok", inks=list(proof.names), time_s=round(time.perf_counter() - t1, 3),
                                    output=str(target), bytes=size, sha256=digest)))
@@ -335,42 +403,49 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def check_outputs_are_not_inputs(files: list[Path], out: Path, suffix: str) -> None:
+def check_outputs_are_not_inputs(files: list[Path], out: Path, suffix: str,
+                                 names: dict[str, str] | None = None) -> None:
     """A usage error (before any work) if a proof or summary this batch writes into ``out`` is one
     of its inputs (``batch DIR -o DIR --format tif``), by file identity
-    (``output.refuse_overwriting_inputs``: symlinks and hard links count). A PDF's page proofs are
-    NAME-pN.SUFFIX."""
+    (``output.refuse_overwriting_inputs``: symlinks and hard links count). ``names``: the output
+    bases (``output_names``); a PDF's page proofs are NAME-pN.SUFFIX."""
     from inkproof.output import refuse_overwriting_inputs
 
     if not out.is_dir():
         return
+    names = names or output_names(files)
     candidates = [out / n for n in SUMMARY_FILES]
     for f in files:
-        candidates.append(out / f"{f.stem}{suffix}")
+        base = out / names[str(f)]
+        candidates.append(base.with_name(base.name + suffix))
         if f.suffix.lower() == ".pdf" or _is_pdf(f):
-            candidates.extend(out.glob(f"{glob.escape(f.stem)}-p*{suffix}"))
+            candidates.extend(base.parent.glob(f"{glob.escape(base.name)}-p*{suffix}"))
     refuse_overwriting_inputs(candidates, files)
 
 
-def _previous_records(out: Path) -> dict[str, dict[str, dict]]:
-    """Output name → {bytes, sha256} of every complete proof the last batch.json in ``out`` lists,
-    grouped by the job stem it may belong to (``NAME.SUFFIX`` and ``NAME-pN.SUFFIX`` under NAME)."""
+def _previous_records(out: Path) -> dict[str, dict]:
+    """Output name (relative to ``out``, as ``proof_file`` names it) → {bytes, sha256} of every
+    complete proof the last batch.json in ``out`` lists."""
     try:
         rows = json.loads((out / "batch.json").read_text())["rows"]
     except (OSError, ValueError, KeyError, TypeError):
         return {}
-    grouped: dict[str, dict[str, dict]] = {}
+    records: dict[str, dict] = {}
     for r in rows if isinstance(rows, list) else []:
         if not isinstance(r, dict) or r.get("status") not in ("ok", "skipped") or not r.get("sha256"):
             continue
-        name = Path(str(r.get("output", ""))).name
-        stem = Path(name).stem
-        record = {"bytes": r.get("bytes"), "sha256": r.get("sha256")}
-        grouped.setdefault(stem, {})[name] = record
-        paged = re.fullmatch(r"(.*)-p\d+", stem)
-        if paged:
-            grouped.setdefault(paged.group(1), {})[name] = record
-    return grouped
+        try:
+            rel = Path(str(r.get("output", ""))).relative_to(out).as_posix()
+        except ValueError:
+            continue
+        records[rel] = {"bytes": r.get("bytes"), "sha256": r.get("sha256")}
+    return records
+
+
+def _records_of(records: dict[str, dict], base: str, suffix: str) -> dict[str, dict]:
+    """The records of the proofs of the job whose output base is ``base``: BASE.SUFFIX, BASE-pN.SUFFIX."""
+    pattern = re.compile(re.escape(base) + r"(-p\d+)?" + re.escape(suffix))
+    return {k: v for k, v in records.items() if pattern.fullmatch(k)}
 
 
 # --- workers -------------------------------------------------------------------------------------
@@ -487,6 +562,7 @@ class _Scheduler:
         self.ctx, self.out, self.staging = ctx, out, staging
         self.task_args, self.records, self.record, self.events = task_args, records, record, events
         self.stop = stop
+        self.names: dict[str, str] = {}  # job → output base (output_names)
         self.workers: list[_Worker] = []
         self.spawned = 0
 
@@ -543,9 +619,9 @@ class _Scheduler:
         """The next file for idle worker ``w``; a worker with nothing left to do is ended."""
         while queue:
             f, attempt = queue.popleft()
-            stem = Path(f).stem
-            task = {**self.task_args, "path": f, "staging": str(w.staging), "records": self.records.get(stem, {}),
-                    "attempt": attempt}
+            name = self.names.get(f, Path(f).stem)
+            task = {**self.task_args, "path": f, "staging": str(w.staging), "name": name,
+                    "records": _records_of(self.records, name, self.task_args["suffix"]), "attempt": attempt}
             try:
                 w.conn.send(task)
             except OSError:  # it died while idle: note it, replace it, hand the file to the new one
@@ -613,7 +689,8 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
 
     out = Path(out_dir)
     files = expand_inputs(inputs)
-    check_outputs_are_not_inputs(files, out, suffix)
+    names = output_names(files)
+    check_outputs_are_not_inputs(files, out, suffix, names)
     digest = InkLibrary.load(opts["inks"] or ()).digest()
     jobs = max(1, jobs or os.cpu_count() or 1)
     rows: list[Row] = []
@@ -638,6 +715,7 @@ def run_batch(inputs: list[str], out_dir: str, opts: dict, *, jobs: int | None =
 
                 scheduler = _Scheduler(_context(), out, staging, task_args, _previous_records(out), record, events,
                                        stop)
+                scheduler.names = names
                 try:
                     left = scheduler.run(pending, jobs, threads)
                 except Exception as e:  # a bug in the batch itself: what finished is still summarised

@@ -39,7 +39,7 @@ class ExitStatus(IntEnum):
 PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
     "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
-    "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
+    "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "pages": None, "box": "trim", "stream": "auto",
     "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "bloom": 0.5,  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
 }
 
@@ -88,6 +88,20 @@ def _names(text: str):
     if not names:
         raise argparse.ArgumentTypeError("expected a comma-separated list of ink names")
     return names
+
+
+def _pages(text: str) -> str:
+    """``--pages``: checked for form here (a usage error at once); against the page count per file."""
+    import re
+    t = text.strip().lower()
+    if t in ("all", "*") or re.fullmatch(r"\d+(\s*-\s*\d*)?(\s*,\s*\d+(\s*-\s*\d*)?)*", t):
+        return t
+    raise argparse.ArgumentTypeError(f"expected pages like 1,3-5, 2- or all, got {text!r}")
+
+
+def _add_pages_option(p: argparse.ArgumentParser, default_help: str) -> None:
+    p.add_argument("--pages", "--page", dest="pages", type=_pages, default=argparse.SUPPRESS, metavar="1,3-5|all",
+                   help=f"PDF pages (1-based): numbers and ranges, 2- (to the end) or all; {default_help}")
 
 
 def _add_render_options(p: argparse.ArgumentParser) -> None:
@@ -151,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("job", help="job file: PDF, CMYK(+spot) TIFF, a tiffsep plate set, or 1-bit RIP plates (files or folder)")
     p.add_argument("-o", "--output", required=True, help="output .png or .tif")
     p.add_argument("--config", help="TOML file with option defaults")
-    p.add_argument("--page", type=int, default=argparse.SUPPRESS, help="PDF page to proof (1-based, default 1)")
+    _add_pages_option(p, "default 1. One page writes -o; several write NAME-pN.EXT beside it")
     _add_render_options(p)
     b = sub.add_parser("batch", help="proof many jobs (files, folders, globs; every page of every PDF)")
     b.add_argument("inputs", nargs="+", metavar="INPUT")
@@ -162,6 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "share the spare cores as threads")
     b.add_argument("--force", action="store_true", help="redo proofs that are up to date")
     b.add_argument("--format", choices=["png", "tif"], default="png")
+    _add_pages_option(b, "default all (a page past a file's end is that file's error row)")
     _add_render_options(b)
     f = sub.add_parser("preflight", help="check jobs for special-ink problems (text, JSON or HTML report)")
     f.add_argument("inputs", nargs="+", metavar="INPUT", help="job files, folders or globs")
@@ -174,10 +189,16 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--display", default="sRGB", metavar="NAME|FILE")
     f.add_argument("--dpi", type=float, default=None, help="check resolution for PDFs (default: the rule set's)")
     f.add_argument("--jobs", type=_jobs, default=None, help="worker processes for several jobs")
+    f.add_argument("--pages", "--page", dest="pages", type=_pages, default=None, metavar="1,3-5|all",
+                   help="PDF pages to check (default all)")
+    f.add_argument("--spot-names", type=_names, default=None, metavar="A,B",
+                   help="names of a TIFF's spot channels when the file does not carry them")
+    f.add_argument("--pdf-engine", choices=["mupdf", "gs"], default="mupdf",
+                   help="PDF rasteriser: mupdf (default) or Ghostscript tiffsep")
     v = sub.add_parser("view", help="live viewer in the browser: the proof follows your head and the room's light")
     v.add_argument("job", help="job file (as for proof)")
     v.add_argument("--config", help="TOML file with option defaults")
-    v.add_argument("--page", type=int, default=argparse.SUPPRESS, help="PDF page to show (1-based, default 1)")
+    _add_pages_option(v, "default 1; the first selected page is shown, the page picker switches among them")
     v.add_argument("--no-webcam", action="store_true",
                    help="no camera: mouse / touch steer the view over the built-in environments")
     v.add_argument("--no-open", action="store_true", help="print the URL (with its token) instead of opening a browser")
@@ -277,7 +298,8 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
             from inkproof.preflight import run_preflight
             return run_preflight(args.inputs, rules=args.rules, fmt=args.format, output=args.output,
                                  press=args.press, inks=args.inks, display=args.display, dpi=args.dpi,
-                                 jobs=args.jobs, stdout=stdout, stderr=stderr)
+                                 jobs=args.jobs, pages=args.pages, spot_names=args.spot_names,
+                                 pdf_engine=args.pdf_engine, stdout=stdout, stderr=stderr)
         if args.command == "view":
             from inkproof.web import run_view
             return run_view(args.job, {**_options(args, Path(args.job)), "view_dpi": args.view_dpi},

@@ -110,31 +110,94 @@ def proof_inputs(job_path: str | Path, opts: dict, *, config: str | Path | None 
     return found
 
 
+def page_spec(opts: dict, default=None):
+    """The page selection the options ask for: ``--pages`` (``pages``), else ``--page`` / the config's
+    ``page`` when it is not the default 1, else ``default`` (proof: page 1; batch, preflight: None =
+    every page)."""
+    if opts.get("pages") is not None:
+        return opts["pages"]
+    if opts.get("page") not in (None, 1, "1"):
+        return opts["page"]
+    return default
+
+
+def select_pages(job_path: str | Path, spec) -> list[int]:
+    """The 1-based pages of ``job_path`` that ``spec`` (``io.pdf.parse_pages``: None = all, "all",
+    "1,3-5", a number) selects. A PDF's page count comes from its structure (nothing is drawn); a
+    PDF with no pages gives []. Any other job has one page: "1" or "all" select it, anything else is
+    an error. InputError naming the file and the selection otherwise (``--pages 9`` on 3 pages)."""
+    from inkproof.io.pdf import parse_pages, pdf_page_count
+
+    path = Path(job_path)
+    if not stream_is_pdf(path):
+        try:
+            return parse_pages(spec, 1)
+        except InputError as e:
+            raise InputError(f"--pages {spec}: {_bare(e)} (a raster job or plate set has one page)", path) from None
+    n = pdf_page_count(path)
+    if n == 0:
+        return []
+    try:
+        return parse_pages(spec, n)
+    except InputError as e:
+        raise InputError(f"--pages {spec}: {_bare(e)}", path) from None
+
+
+def stream_is_pdf(job_path: str | Path) -> bool:
+    from inkproof import stream
+    return stream.is_pdf(Path(job_path))
+
+
+def _bare(e: InputError) -> str:
+    """The message of ``e`` without the path prefix it may carry."""
+    text = str(e)
+    prefix = f"{e.path}: " if e.path is not None else ""
+    return text[len(prefix):] if prefix and text.startswith(prefix) else text
+
+
+def page_output(output: str | Path, page: int, n_selected: int) -> Path:
+    """Where ``proof`` writes ``page`` of a selection of ``n_selected`` pages: ``output`` itself for one
+    page (as before ``--pages`` existed), else ``NAME-pN.EXT`` beside it (batch's page names)."""
+    out = Path(output)
+    return out if n_selected == 1 else out.with_name(f"{out.stem}-p{page}{out.suffix}")
+
+
 def proof(job_path: str, output: str, opts: dict, *, stdout, stderr=None,
           config: str | Path | None = None) -> int:
-    """``inkproof proof``: one page → ``output`` (with ``--sweep``: an animation and its contact sheet).
-    ``config``: the TOML the options came from (an input ``-o`` must not overwrite)."""
+    """``inkproof proof``: the selected pages (``--pages``, default page 1) → ``output``, one file per
+    page when there are several (``page_output``); with ``--sweep``: one page → an animation and its
+    contact sheet. ``config``: the TOML the options came from (an input ``-o`` must not overwrite)."""
     from inkproof.output import ANIMATION_FORMATS, FORMATS, check_writable, refuse_overwriting_inputs
 
     check_writable(output, ANIMATION_FORMATS if opts["sweep"] else FORMATS)
-    outputs = [Path(output)] + ([sweep_sheet_path(output)] if opts["sweep"] else [])
+    spec = page_spec(opts, default=1)
+    pages = select_pages(job_path, spec) if Path(job_path).is_file() else [1]  # missing: read_job says so
+    if not pages:
+        raise InputError("the PDF has no pages", job_path)
+    if opts["sweep"] and len(pages) > 1:
+        raise InputError(f"--sweep renders one page; --pages {spec} selects {len(pages)}")
+    outputs = [page_output(output, p, len(pages)) for p in pages]
+    outputs += [sweep_sheet_path(output)] if opts["sweep"] else []
     refuse_overwriting_inputs(outputs, proof_inputs(job_path, opts, config=config))
     extra = {"webcam": opts["webcam"], "env_option": opts["env"]}
+    paged = stream_is_pdf(job_path)  # a PDF's proofs record their page (as batch's do)
     if opts["sweep"]:
         _check_whole_page(opts)
-        _, static, setup = _whole_page(job_path, opts)
+        _, static, setup = _whole_page(job_path, {**opts, "page": pages[0]})
         return _sweep(static, setup, output, int(opts["sweep"]), extra, stdout=stdout)
-    with _progress_bar(stdout) as bar:   # a B1 sheet takes ~10 s
-        task = bar.add_task("proofing", total=None)
-        done = proof_page(job_path, output, opts, extra=extra,
-                          progress=lambda band, bands: bar.update(task, completed=band, total=bands))
-    for warning in done.warnings:  # never a silent blank: the page may be missing objects
-        print(f"inkproof: warning: {job_path}: {warning}", file=stderr or sys.stderr)
-    h, w = done.shape
-    bands = "" if done.bands is None else f" in {done.bands} band{'' if done.bands == 1 else 's'}"
-    print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
-          f"metallic {100 * done.metallic_fraction:.1f} % of the page, eye "
-          f"({', '.join(f'{v:.0f}' for v in done.eye_mm)}) mm [{done.eye_source}]", file=stdout)
+    for page in pages:
+        target = page_output(output, page, len(pages))
+        with _progress_bar(stdout) as bar:   # a B1 sheet takes ~10 s
+            task = bar.add_task("proofing" if len(pages) == 1 else f"page {page}", total=None)
+            done = proof_page(job_path, target, {**opts, "page": page}, extra={**extra, **({"page": page} if paged else {})},
+                              progress=lambda band, bands: bar.update(task, completed=band, total=bands))
+        for warning in done.warnings:  # never a silent blank: the page may be missing objects
+            print(f"inkproof: warning: {job_path}: {warning}", file=stderr or sys.stderr)
+        h, w = done.shape
+        bands = "" if done.bands is None else f" in {done.bands} band{'' if done.bands == 1 else 's'}"
+        print(f"{target}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
+              f"metallic {100 * done.metallic_fraction:.1f} % of the page, eye "
+              f"({', '.join(f'{v:.0f}' for v in done.eye_mm)}) mm [{done.eye_source}]", file=stdout)
     return ExitStatus.OK
 
 

@@ -22,3 +22,32 @@ def examples_dir() -> Path:
 @pytest.fixture
 def rng():
     return np.random.default_rng(20101)
+
+
+@pytest.fixture(autouse=True)
+def preflight_reports_validate(request, tmp_path_factory, monkeypatch):
+    """Every preflight report a test builds in this process, and every report JSON file it writes
+    under the session's temporary folder (worker processes' and the CLI's included), must validate
+    against schemas/preflight-report.schema.json; otherwise the test fails here."""
+    import time
+
+    import report_schema
+
+    start = time.time() - 1.0
+    built: list[dict] = []
+    import inkproof.preflight as preflight
+
+    original = preflight.build_report
+
+    def build_and_keep(*args, **kwargs):
+        report = original(*args, **kwargs)
+        built.append(report)
+        return report
+
+    monkeypatch.setattr(preflight, "build_report", build_and_keep)
+    yield
+    problems = {f"report {i + 1} built in the test": e for i, r in enumerate(built) if (e := report_schema.schema_errors(r))}
+    base = tmp_path_factory.getbasetemp()
+    fresh = [p for p in base.rglob("*.json") if p.stat().st_mtime >= start]
+    problems.update(report_schema.invalid_reports(fresh))
+    assert not problems, f"preflight reports that break the schema: {problems}"

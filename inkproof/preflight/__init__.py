@@ -43,17 +43,38 @@ _RANK = {0: 0, 3: 1, 1: 2, 2: 3}
 
 @dataclass
 class PreflightResult:
-    """One checked job file: the JSON report and the per-page results the HTML report draws."""
+    """One checked job file: the JSON report, the per-page results (``PageResult`` with the page's
+    plates and finding masks dropped once it was checked: ``PageSummary`` in ``job``) and, when
+    asked for, the HTML sections drawn from each page while it was held."""
 
     report: dict
     pages: list[PageResult]
     library: object
     press: str
     display: str
+    html_sections: list | None = None
 
     @property
     def exit_code(self) -> int:
         return self.report["summary"]["exit_code"]
+
+
+@dataclass(frozen=True)
+class PageSummary:
+    """What the report keeps of a checked page once its plates are dropped: ``build_report``'s fields."""
+
+    names: tuple[str, ...]
+    dpi: tuple[float, float]
+    shape: tuple[int, int]
+    size_mm: tuple[float, float]
+    source: Path
+    icc_description: str | None
+    notes: tuple[str, ...]
+
+    @classmethod
+    def of(cls, job) -> "PageSummary":
+        return cls(tuple(job.names), tuple(job.dpi), tuple(job.shape), tuple(job.size_mm), Path(job.source),
+                   job.icc_description, tuple(job.notes))
 
 
 def _is_pdf(path: Path) -> bool:
@@ -66,10 +87,19 @@ def _is_pdf(path: Path) -> bool:
 
 
 def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, press: str | None = None,
-                   inks: Sequence[str] = (), display: str = "sRGB", dpi: float | None = None) -> PreflightResult:
-    """Check every page of one job file. ``press`` None = the rule set's press profile; ``dpi``: the
-    raster resolution of a PDF (None = the rule set's ``check-dpi``). Raises ``InkproofError`` when
-    the file cannot be read."""
+                   inks: Sequence[str] = (), display: str = "sRGB", dpi: float | None = None,
+                   pages=None, spot_names: Sequence[str] | None = None, pdf_engine: str = "mupdf",
+                   html: bool = False) -> PreflightResult:
+    """Check the selected pages (``pages`` as ``io.pdf.parse_pages`` takes it; None = all) of one job
+    file. ``press`` None = the rule set's press profile; ``dpi``: the raster resolution of a PDF
+    (None = the rule set's ``check-dpi``); ``spot_names``, ``pdf_engine``: as for ``proof``.
+    ``html``: draw each page's HTML section (``html.page_section``) while it is held.
+
+    Pages are streamed, as proof does: one page is read, checked (its checks go in row bands where
+    they sum) and, with ``html``, drawn; then its plates and masks are dropped before the next is
+    read. Peak memory is one page's, whatever the page count (a Letter page at 600 dpi: ~0.5 GB,
+    ``tests/test_preflight_pages.py``). Raises ``InkproofError`` when the file cannot be read."""
+    from inkproof.commands import select_pages
     from inkproof.inks import InkLibrary
     from inkproof.io import read_job
     from inkproof.io.pdf import read_pdf_samples
@@ -80,13 +110,36 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
     path = Path(path)
     pdf = path.is_file() and _is_pdf(path)
     if pdf:
-        jobs = read_pdf_samples(path, dpi=float(dpi or rules["check-dpi"]))  # uint8: a quarter of float32
+        numbers = select_pages(path, pages)
+        if not numbers:
+            raise InputError("the PDF has no pages", path)
+        check_dpi = float(dpi or rules["check-dpi"])
+        read = lambda n: read_pdf_samples(path, dpi=check_dpi, pages=[n], engine=pdf_engine)[0]  # uint8
     else:
-        jobs = [read_job(path, dpi=dpi)]
-    pages = [check_page(j, rules=rules, library=library, press=press, display=display, page=i + 1, is_pdf=pdf)
-             for i, j in enumerate(jobs)]
-    report = build_report(path, pages, rules=rules, press=press, display=display, library=library, is_pdf=pdf)
-    return PreflightResult(report, pages, library, press, display)
+        if pages is not None and path.is_file():
+            select_pages(path, pages)  # one page: --pages 2 is an error
+        numbers = [1]
+        read = lambda n: read_job(path, dpi=dpi, spot_names=spot_names)
+    results, sections, n_findings = [], [] if html else None, 0
+    for number in numbers:
+        job = read(number)
+        page = check_page(job, rules=rules, library=library, press=press, display=display, page=number, is_pdf=pdf)
+        if html:
+            from inkproof.preflight.html import page_section
+            sections.append(page_section(page, n_findings, library=library, press=press, display=display))
+        n_findings += len(page.findings)
+        results.append(_dropped(page))
+        del job, page  # before the next page is read
+    report = build_report(path, results, rules=rules, press=press, display=display, library=library, is_pdf=pdf)
+    return PreflightResult(report, results, library, press, display, sections)
+
+
+def _dropped(page: PageResult) -> PageResult:
+    """``page`` without its plates and finding masks (what the report needs of it stays)."""
+    for f in page.findings:
+        f.mask = None
+    return PageResult(page.page, PageSummary.of(page.job), page.findings, page.inks, page.metallic_inks,
+                      page.unknown_inks)
 
 
 def _write(result: PreflightResult, fmt: Format, target: Path) -> Path:
@@ -96,17 +149,19 @@ def _write(result: PreflightResult, fmt: Format, target: Path) -> Path:
         text = json.dumps(result.report, indent=2, ensure_ascii=False)
     else:
         from inkproof.preflight.html import render_html
-        text = render_html(result.report, result.pages, library=result.library, press=result.press,
-                           display=result.display)
+        text = render_html(result.report, result.html_sections, press=result.press, display=result.display)
     return atomic_write(target, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 
 
-def _worker(path: str, out_dir: str | None, fmt: Format, name: str, rules_spec, press, inks, display, dpi) -> dict:
+def _worker(path: str, out_dir: str | None, fmt: Format, name: str, rules_spec, press, inks, display, dpi,
+            pages=None, spot_names=None, pdf_engine="mupdf") -> dict:
     """One file in its own process: check, write its report, return its index row (never raises for
     an ``InkproofError``: that becomes the row's error)."""
     row = {"file": path, "status": "error", "exit_code": 2, "error": "", "report": None, "counts": None}
     try:
-        result = preflight_file(path, rules=rules_spec, press=press, inks=inks, display=display, dpi=dpi)
+        result = preflight_file(path, rules=rules_spec, press=press, inks=inks, display=display, dpi=dpi,
+                                pages=pages, spot_names=spot_names, pdf_engine=pdf_engine,
+                                html=fmt == "html" and out_dir is not None)
         if out_dir is not None and fmt != "text":
             row["report"] = str(_write(result, fmt, Path(out_dir) / name))
         s = result.report["summary"]
@@ -167,6 +222,7 @@ def _console(stream):
 def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Format = "text",
                   output: str | None = None, press: str | None = None, inks: Sequence[str] = (),
                   display: str = "sRGB", dpi: float | None = None, jobs: int | None = None,
+                  pages=None, spot_names: Sequence[str] | None = None, pdf_engine: str = "mupdf",
                   stdout=None, stderr=None) -> int:
     """The ``inkproof preflight`` command. Returns the exit code (0 pass, 1 errors, 3 warnings only,
     2 bad input); raises ``InkproofError`` (exit code 2) for bad usage or one unreadable job.
@@ -174,7 +230,8 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
     ``inputs``: files, folders (their .pdf/.tif files) and globs, as ``inkproof batch`` takes them.
     One job file: ``output`` is the report file (``fmt`` json/html; json without ``output`` goes to
     stdout). Several, or a folder: ``output`` is a folder receiving ``<job>.json``/``.html`` and the
-    index ``preflight.json``; each file is checked in its own worker process.
+    index ``preflight.json``; each file is checked in its own worker process. ``pages``,
+    ``spot_names``, ``pdf_engine``: as ``preflight_file`` takes them, for every file.
     """
     from inkproof.batch import expand_inputs
     from inkproof.output import refuse_overwriting_inputs
@@ -199,7 +256,8 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
             if target.is_dir():
                 target = target / f"{Path(inputs[0]).stem}.{'json' if fmt == 'json' else 'html'}"
         refuse_overwriting_inputs([target], [inputs[0], *options_files])
-        result = preflight_file(inputs[0], rules=rule_set, press=press, inks=inks, display=display, dpi=dpi)
+        result = preflight_file(inputs[0], rules=rule_set, press=press, inks=inks, display=display, dpi=dpi,
+                                pages=pages, spot_names=spot_names, pdf_engine=pdf_engine, html=fmt == "html")
         if fmt == "json" and output is None:
             print(json.dumps(result.report, indent=2, ensure_ascii=False), file=stdout)
             return result.exit_code
@@ -222,7 +280,8 @@ def run_preflight(inputs: Sequence[str], *, rules: str | None = None, fmt: Forma
         refuse_overwriting_inputs([out_dir / n for n in [*_names(files, suffix), "preflight.json"]],
                                   [*files, *options_files])
         out_dir.mkdir(parents=True, exist_ok=True)
-    rows = _run_many(files, out_dir, fmt, (rules, press, tuple(inks), display, dpi), jobs)
+    rows = _run_many(files, out_dir, fmt, (rules, press, tuple(inks), display, dpi, pages,
+                                           None if spot_names is None else tuple(spot_names), pdf_engine), jobs)
     console = _console(stdout)
     for r in rows:
         if r.get("summary_report") is not None:

@@ -189,7 +189,10 @@ def _where(mask: np.ndarray, dpi) -> tuple[float, list[float] | None, list[int] 
 
 
 def _placed_image_findings(job: Job, page: int, rules: dict, sev: dict, dpi) -> list[Finding]:
-    """Images placed in the PDF below ``min-dpi`` at the size they print (effective resolution)."""
+    """Images placed in the PDF below ``min-dpi`` at the size they print (effective resolution),
+    compared at the 1 dpi the message states (an image placed at 100.1 % is a 300 dpi image, not
+    "300 dpi, below 300 dpi"). Where: the part of the placement on the page (an image bleeding off
+    the page is clipped to it, as ``bbox_mm`` and ``region_px`` are on-page coordinates)."""
     from inkproof.io.pdf import placed_images
 
     from pathlib import Path
@@ -198,16 +201,22 @@ def _placed_image_findings(job: Job, page: int, rules: dict, sev: dict, dpi) -> 
     out = []
     px_per_mm = (dpi[0] / 25.4, dpi[1] / 25.4)
     h, w = job.shape
+    page_w, page_h = job.size_mm
     for im in placed_images(job.source, page):
-        if im.effective_dpi >= rules["min-dpi"]:
+        shown = round(im.effective_dpi)
+        if shown >= rules["min-dpi"]:
             continue
         x0, y0, x1, y1 = im.bbox_mm
+        x0, y0, x1, y1 = max(0.0, x0), max(0.0, y0), min(page_w, x1), min(page_h, y1)
+        if not (x1 > x0 and y1 > y0):
+            continue  # placed wholly off the shown box: it does not print
         region = [max(0, int(x0 * px_per_mm[0])), max(0, int(y0 * px_per_mm[1])),
                   min(w, int(np.ceil(x1 * px_per_mm[0]))), min(h, int(np.ceil(y1 * px_per_mm[1])))]
+        clipped = "" if (x0, y0, x1, y1) == tuple(im.bbox_mm) else "; it bleeds off the page, the part on it is shown"
         out.append(Finding("resolution", sev["resolution"],
-                           f"placed image {im.width_px}×{im.height_px} px prints at {im.effective_dpi:.0f} dpi "
-                           f"(below {rules['min-dpi']:g} dpi)", page, [], area_mm2=(x1 - x0) * (y1 - y0),
-                           bbox_mm=[round(v, 3) for v in im.bbox_mm], region_px=region,
+                           f"placed image {im.width_px}×{im.height_px} px prints at {shown:.0f} dpi "
+                           f"(below {rules['min-dpi']:g} dpi){clipped}", page, [], area_mm2=(x1 - x0) * (y1 - y0),
+                           bbox_mm=[round(v, 3) for v in (x0, y0, x1, y1)], region_px=region,
                            value=im.effective_dpi, limit=rules["min-dpi"]))
     return out
 

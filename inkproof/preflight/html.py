@@ -40,8 +40,8 @@ def _u8(encoded: np.ndarray) -> np.ndarray:
 
 
 def _views(page: PageResult, job, *, library, press: str, display: str):
-    """Thumbnail and three metallic views (uint8 RGB) of ``job`` (the page's ``proof_job``), or a
-    note why the proof could not be made."""
+    """Thumbnail and three metallic views (uint8 RGB) of ``job`` (the page reduced to picture size,
+    ``_reduced``), or a note why the proof could not be made."""
     from inkproof import render, tracking
     from inkproof.gloss.environment import load_environment
     from inkproof.job import Job
@@ -56,6 +56,46 @@ def _views(page: PageResult, job, *, library, press: str, display: str):
     thumb = _u8(render.finish(static, static.rgb_diffuse))
     note = (f"proof omits the unknown ink(s) {', '.join(page.unknown_inks)}" if page.unknown_inks else "")
     return thumb, views, note, z
+
+
+def reduction(shape: tuple[int, int]) -> int:
+    """The integer factor that brings a page of ``shape`` (H, W) to at most ``MAX_WIDTH_PX`` wide."""
+    return max(1, -(-int(shape[1]) // MAX_WIDTH_PX))
+
+
+def _blocks(plane: np.ndarray, k: int, reduce) -> np.ndarray:
+    """``plane`` in k × k blocks (the last ones padded with zeros) reduced by ``reduce(blocks, axes)``,
+    64 block rows at a time (no page-sized temporary)."""
+    h, w = plane.shape
+    h2, w2 = -(-h // k), -(-w // k)
+    out = None
+    for b0 in range(0, h2, 64):
+        b1 = min(h2, b0 + 64)
+        rows = np.zeros(((b1 - b0) * k, w2 * k), plane.dtype)
+        part = plane[b0 * k:b1 * k]
+        rows[:part.shape[0], :w] = part
+        red = reduce(rows.reshape(b1 - b0, k, w2, k), (1, 3))
+        if out is None:
+            out = np.empty((h2, w2), red.dtype)
+        out[b0:b1] = red
+    return out
+
+
+def _reduced(page: PageResult):
+    """The page's plates as a float32 ``Job`` at 1/k of the check resolution (k = ``reduction``):
+    block means of the coverage, which is what the pictures show at their size anyway; the
+    float32 page at 600 dpi would be 135 MB a plate."""
+    from inkproof.job import Job, Separation
+    from inkproof.preflight.checks import _plates
+
+    job = page.job
+    k = reduction(job.shape)
+    seps = []
+    for plate in _plates(job):
+        mean = _blocks(plate.plane, k, lambda b, ax: b.mean(axis=ax, dtype=np.float32))
+        seps.append(Separation(plate.name, mean / np.float32(255.0) if plate.plane.dtype == np.uint8 else mean))
+    return Job(tuple(seps), (job.dpi[0] / k, job.dpi[1] / k), job.source, job.icc_profile, job.icc_description,
+               job.notes)
 
 
 def _grey(rgb_u8: np.ndarray) -> np.ndarray:
@@ -74,12 +114,14 @@ def _tac_heatmap(base: np.ndarray, tac: np.ndarray, limit: float) -> np.ndarray:
     return (base * (1 - alpha) + colour * alpha).astype(np.uint8)
 
 
-def _problem_heatmap(base: np.ndarray, page: PageResult) -> np.ndarray:
+def _problem_heatmap(base: np.ndarray, page: PageResult, k: int) -> np.ndarray:
+    """Error and warning masks (any pixel of a k × k block) over ``base`` (the reduced page)."""
     out = base.copy()
     for sev in ("warning", "error"):  # errors drawn last, on top
         for f in page.findings:
             if f.severity == sev and f.mask is not None and f.mask.any():
-                out[f.mask] = 0.35 * out[f.mask] + 0.65 * np.array(_SEV_RGB[sev], np.float32)
+                mask = _blocks(f.mask, k, lambda b, ax: b.any(axis=ax))[:out.shape[0], :out.shape[1]]
+                out[mask] = 0.35 * out[mask] + 0.65 * np.array(_SEV_RGB[sev], np.float32)
     return out.astype(np.uint8)
 
 
@@ -106,8 +148,57 @@ text-align:left;vertical-align:top}.error{color:#c0262c;font-weight:bold}.warnin
 """
 
 
-def render_html(report: dict, pages: list[PageResult], *, library, press: str, display: str) -> str:
-    """The complete HTML document of one report."""
+def page_section(page: PageResult, first_ref: int, *, library, press: str, display: str) -> str:
+    """The HTML of one checked page (its proof, metallic views, separations, TAC and problem
+    heatmaps with a box per finding), drawn while the page's plates and masks are held:
+    ``preflight_file`` drops them after. ``first_ref``: how many findings the pages before it had
+    (the report's refs are ``F1``… over the whole report, in page order)."""
+    e = html.escape
+    h, w = page.job.shape
+    k = reduction((h, w))
+    small = _reduced(page)
+    parts = [f"<h2>Page {page.page}</h2>"]
+    try:
+        thumb, views, note, z = _views(page, small, library=library, press=press, display=display)
+    except InkproofError as exc:  # e.g. --press intent without an intent: findings still shown
+        thumb, views, note, z = None, [], f"no proof could be made: {exc}", 0.0
+    if note:
+        parts.append(f"<p><i>{e(note)}</i></p>")
+    if thumb is None:
+        thumb = np.full(small.shape + (3,), 255, np.uint8)
+    parts.append("<h3>Proof and metallic views</h3><div class='row third'>")
+    parts.append(f"<figure><img alt='thumbnail' src='{_png_uri(thumb)}'><figcaption>diffuse proof</figcaption></figure>")
+    for x, img in views:
+        parts.append(f"<figure><img alt='metallic view eye x {x:+.0f} mm' src='{_png_uri(img)}'>"
+                     f"<figcaption>studio, eye ({x:+.0f}, 0, {z:.0f}) mm</figcaption></figure>")
+    parts.append("</div><h3>Separations</h3><div class='row small'>")
+    for sep in small.separations:
+        parts.append(f"<figure><img alt='separation {e(sep.name)}' src='{_png_uri(_separation(sep.coverage))}'>"
+                     f"<figcaption>{e(sep.name)}</figcaption></figure>")
+    base = _grey(thumb)
+    limit = next((f.limit for f in page.findings if f.id == "tac" and f.limit), 300.0)
+    tac = sum(sep.coverage for sep in small.separations) * np.float32(100.0)
+    parts.append("</div><h3>Total area coverage and problems</h3><div class='row third'>")
+    parts.append(f"<figure><img alt='TAC heatmap' src='{_png_uri(_tac_heatmap(base, tac, limit))}'>"
+                 f"<figcaption>TAC (mean of each {k}×{k} px block): blue low, yellow at {limit:g} %, red above"
+                 f"</figcaption></figure>")
+    boxes = []
+    for i, f in enumerate(page.findings):
+        ref = f"F{first_ref + i + 1}"
+        if f.region_px and f.severity != "info":
+            x0, y0, x1, y1 = f.region_px
+            boxes.append(f"<a class='region {f.severity}' id='{ref}' title='{ref} {e(f.id)}' href='#row-{ref}' "
+                         f"style='left:{100 * x0 / w:.3f}%;top:{100 * y0 / h:.3f}%;"
+                         f"width:{100 * (x1 - x0) / w:.3f}%;height:{100 * (y1 - y0) / h:.3f}%'></a>")
+    parts.append(f"<figure><div class='regions' style='width:370px'><img alt='problem heatmap' "
+                 f"src='{_png_uri(_problem_heatmap(base, page, k))}'>{''.join(boxes)}</div>"
+                 f"<figcaption>errors red, warnings orange; boxes link to the table</figcaption></figure></div>")
+    return "".join(parts)
+
+
+def render_html(report: dict, sections: list[str], *, press: str, display: str) -> str:
+    """The complete HTML document of one report: its header, the pages' ``sections`` (``page_section``,
+    in page order) and the findings table."""
     e = html.escape
     s = report["summary"]
     job = report["job"]
@@ -122,55 +213,16 @@ def render_html(report: dict, pages: list[PageResult], *, library, press: str, d
              "<table><tr><th>ink</th><th>kind</th><th>mean coverage</th></tr>"
              + "".join(f"<tr><td>{e(i['name'])}</td><td>{e(i['kind'])}</td><td>{i['coverage_percent']:.1f} %</td></tr>"
                        for i in report["inks"]) + "</table>"]
-    refs = iter(report["findings"])
-    table_rows = []
-    for page in pages:
-        proof_job = page.proof_job()
-        h, w = proof_job.shape
-        parts.append(f"<h2>Page {page.page}</h2>")
-        try:
-            thumb, views, note, z = _views(page, proof_job, library=library, press=press, display=display)
-        except InkproofError as exc:  # e.g. --press intent without an intent: findings still shown
-            thumb, views, note, z = None, [], f"no proof could be made: {exc}", 0.0
-        if note:
-            parts.append(f"<p><i>{e(note)}</i></p>")
-        if thumb is None:
-            thumb = np.full((h, w, 3), 255, np.uint8)
-        parts.append("<h3>Proof and metallic views</h3><div class='row third'>")
-        parts.append(f"<figure><img alt='thumbnail' src='{_png_uri(thumb)}'><figcaption>diffuse proof</figcaption></figure>")
-        for x, img in views:
-            parts.append(f"<figure><img alt='metallic view eye x {x:+.0f} mm' src='{_png_uri(img)}'>"
-                         f"<figcaption>studio, eye ({x:+.0f}, 0, {z:.0f}) mm</figcaption></figure>")
-        parts.append("</div><h3>Separations</h3><div class='row small'>")
-        for sep in proof_job.separations:
-            parts.append(f"<figure><img alt='separation {e(sep.name)}' src='{_png_uri(_separation(sep.coverage))}'>"
-                         f"<figcaption>{e(sep.name)}</figcaption></figure>")
-        base = _grey(thumb)
-        limit = next((f.limit for f in page.findings if f.id == "tac" and f.limit), 300.0)
-        parts.append("</div><h3>Total area coverage and problems</h3><div class='row third'>")
-        parts.append(f"<figure><img alt='TAC heatmap' src='{_png_uri(_tac_heatmap(base, page.tac_percent, limit))}'>"
-                     f"<figcaption>TAC: blue low, yellow at {limit:g} %, red above</figcaption></figure>")
-        boxes = []
-        for f, row in zip(page.findings, refs):
-            ref = row["ref"]
-            table_rows.append((f, row))
-            if f.region_px and f.severity != "info":
-                x0, y0, x1, y1 = f.region_px
-                boxes.append(f"<a class='region {f.severity}' id='{ref}' title='{ref} {e(f.id)}' href='#row-{ref}' "
-                             f"style='left:{100 * x0 / w:.3f}%;top:{100 * y0 / h:.3f}%;"
-                             f"width:{100 * (x1 - x0) / w:.3f}%;height:{100 * (y1 - y0) / h:.3f}%'></a>")
-        parts.append(f"<figure><div class='regions' style='width:370px'><img alt='problem heatmap' "
-                     f"src='{_png_uri(_problem_heatmap(base, page))}'>{''.join(boxes)}</div>"
-                     f"<figcaption>errors red, warnings orange; boxes link to the table</figcaption></figure></div>")
+    parts.extend(sections)
     parts.append("<h2>Findings</h2><table><tr><th>ref</th><th>severity</th><th>check</th><th>page</th><th>inks</th>"
                  "<th>area mm²</th><th>box (mm)</th><th>message</th></tr>")
-    for f, row in table_rows:
-        ref = row["ref"]
-        link = f"<a href='#{ref}'>{ref}</a>" if f.region_px and f.severity != "info" else ref
-        bbox = "" if f.bbox_mm is None else "{:.1f}, {:.1f} – {:.1f}, {:.1f}".format(*f.bbox_mm)
-        area = "" if f.area_mm2 is None else f"{f.area_mm2:.2f}"
-        parts.append(f"<tr id='row-{ref}'><td>{link}</td><td class='{f.severity}'>{f.severity}</td><td><code>{e(f.id)}"
-                     f"</code></td><td>{f.page or ''}</td><td>{e(', '.join(f.inks))}</td><td>{area}</td>"
-                     f"<td>{bbox}</td><td>{e(f.message)}</td></tr>")
+    for f in report["findings"]:
+        ref = f["ref"]
+        link = f"<a href='#{ref}'>{ref}</a>" if f["region_px"] and f["severity"] != "info" else ref
+        bbox = "" if f["bbox_mm"] is None else "{:.1f}, {:.1f} – {:.1f}, {:.1f}".format(*f["bbox_mm"])
+        area = "" if f["area_mm2"] is None else f"{f['area_mm2']:.2f}"
+        parts.append(f"<tr id='row-{ref}'><td>{link}</td><td class='{f['severity']}'>{f['severity']}</td><td><code>"
+                     f"{e(f['id'])}</code></td><td>{f['page'] or ''}</td><td>{e(', '.join(f['inks']))}</td>"
+                     f"<td>{area}</td><td>{bbox}</td><td>{e(f['message'])}</td></tr>")
     parts.append("</table></body></html>")
     return "".join(parts)
