@@ -1,5 +1,5 @@
 """Multi-page test PDFs written byte by byte (no PDF library): every page paints its own content
-with a /Gold Separation colour space named /G (alternate DeviceCMYK), optionally a second spot."""
+with a /Gold Separation colour space named /S (alternate DeviceCMYK; not /G: Ghostscript 10.00 then drops the plate)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 #: US Letter in points (8.5 × 11 in).
 LETTER_PT = (0, 0, 612, 792)
-GOLD_CS = "/G [/Separation /Gold /DeviceCMYK << /FunctionType 2 /Domain [0 1] /C0 [0 0 0 0] /C1 [0 0.15 0.6 0.25] /N 1 >>]"
+GOLD_CS = "/S [/Separation /Gold /DeviceCMYK << /FunctionType 2 /Domain [0 1] /C0 [0 0 0 0] /C1 [0 0.15 0.6 0.25] /N 1 >>]"
 
 
 def page_content(i: int, media=LETTER_PT) -> str:
@@ -15,7 +15,7 @@ def page_content(i: int, media=LETTER_PT) -> str:
     page's plates differ."""
     w, h = media[2] - media[0], media[3] - media[1]
     s = 40 + 10 * (i % 7)
-    return (f"/G cs 1 scn 36 36 {w / 2 - 54:.0f} {h / 3:.0f} re f "
+    return (f"/S cs 1 scn 36 36 {w / 2 - 54:.0f} {h / 3:.0f} re f "
             f"0.6 0 0 0 k {w / 2} 36 {s} {s} re f 0 0 0 1 k 36 {h - 100} {w - 72} 20 re f")
 
 
@@ -23,7 +23,7 @@ def write_pages_pdf(path: Path, contents: list[str], *, media=LETTER_PT, resourc
                     extra: dict[int, str] | None = None) -> Path:
     """A PDF with one page per entry of ``contents`` (content streams); ``media`` one MediaBox for
     every page or a list of one per page; ``resources`` the pages' resource dictionary (default:
-    the /G Gold colour space); ``extra``: page number (1-based) → more entries of its page
+    the /S Gold colour space); ``extra``: page number (1-based) → more entries of its page
     dictionary (``"/TrimBox [0 0 0 0]"``). An empty ``contents`` writes a PDF whose page tree has no
     pages."""
     resources = resources or f"<< /ColorSpace << {GOLD_CS} >> >>"

@@ -19,7 +19,7 @@ pytest.importorskip("pymupdf", reason="PDF input needs PyMuPDF")
 ROOT = Path(__file__).resolve().parent.parent
 #: Three pages told apart by their size at 72 dpi (1 pt = 1 px).
 MEDIA = [(0, 0, 100, 80), (0, 0, 60, 80), (0, 0, 100, 50)]
-GOLD_SQUARE = "/G cs 1 scn 10 10 40 40 re f"
+GOLD_SQUARE = "/S cs 1 scn 10 10 40 40 re f"
 
 
 def run(*argv):
