@@ -190,3 +190,40 @@ def test_the_readme_batch_glob_example_runs_as_written(tmp_path, examples_dir, m
     tiffs = sorted(p.stem for p in (tmp_path / "examples").glob("*.tif"))
     assert sorted(Path(r["file"]).stem for r in rows(out)) == tiffs and "extra" not in tiffs
     assert re.search(rf"{len(tiffs)} proofed", stdout)
+
+
+# --- view ----------------------------------------------------------------------------------------
+
+def test_view_pages_serves_the_first_selected_page_and_switches_among_them(tmp_path):
+    """``view doc.pdf --pages 1,3``: the scene lists the selection and shows page 1; ``api/page``
+    (what the page picker posts) switches to page 3 (its size at view resolution), and a page not
+    selected is a 400 with one line, the page shown unchanged."""
+    import http.client
+
+    from inkproof.web.server import ViewServer
+
+    pdf = three_pages(tmp_path / "doc.pdf")
+    server = ViewServer.for_job(pdf, {"pages": "1,3", "view_dpi": 72.0, "env": "studio"}, out_dir=tmp_path,
+                                webcam=False).start()
+    try:
+        scene = server.scene()
+        assert (scene["page"], scene["pages"]) == (1, [1, 3]) and server.static.job.shape == (80, 100)
+
+        def post(body: dict):
+            conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=60)
+            conn.request("POST", f"/t/{server.token}/api/page", body=json.dumps(body),
+                         headers={"Content-Type": "application/json"})
+            r = conn.getresponse()
+            data = r.read().decode()
+            answer = (r.status, json.loads(data) if r.status == 200 else data)
+            conn.close()
+            return answer
+
+        status, scene = post({"page": 3})
+        assert status == 200 and scene["page"] == 3 and scene["version"] > 1
+        assert server.static.job.shape == (50, 100)
+        status, answer = post({"page": 2})
+        assert status == 400 and "must be one of the pages shown (1, 3)" in answer
+        assert server.scene()["page"] == 3
+    finally:
+        server.stop()

@@ -190,6 +190,7 @@ class ViewServer:
         self._overrides: dict[str, dict] = {}
         self._off: set[str] = set()
         self._version = 0
+        self._job_path, self._pages = None, (int(opts.get("page") or 1),)  # for_job: the --pages selection
         self._lock = threading.RLock()  # layers, scene, environments
         env_opt = opts.get("env")
         self._env_file = None
@@ -242,11 +243,17 @@ class ViewServer:
         keys; missing ones take their defaults). ``frame_path``: a still camera frame (image file or
         camera index) used instead of the camera. Bad job, inks, frame, out dir or port:
         ``InkproofError`` — nothing is listening then."""
+        from inkproof.commands import page_spec, select_pages
+
         opts = _with_defaults(opts)
         view_dpi = opts["view_dpi"]
         _check_out_dir(out_dir)
         if opts.get("sweep"):
             raise InputError("--sweep is for inkproof proof; the viewer shows every view live")
+        pages = select_pages(job_path, page_spec(opts, default=1)) if Path(job_path).is_file() else [1]
+        if not pages:
+            raise InputError("the PDF has no pages", job_path)
+        opts = {**opts, "page": pages[0]}
         job = L.read_view_job(job_path, opts, view_dpi=view_dpi)
         normals = None
         if opts.get("normal_map"):
@@ -261,8 +268,12 @@ class ViewServer:
             if frame.dtype != np.uint8:  # the page's frame texture is 8-bit sRGB
                 raise InputError("the viewer's still frame must be an 8-bit image; open a linear "
                                  ".exr / .hdr frame with the page's HDR file… button", frame_path)
-        return cls(job, opts, frame=frame, webcam=webcam, out_dir=out_dir, port=port, static_dir=static_dir,
-                   verbose=verbose, normals=normals)
+        server = cls(job, opts, frame=frame, webcam=webcam, out_dir=out_dir, port=port, static_dir=static_dir,
+                     verbose=verbose, normals=normals)
+        server._job_path, server._pages = Path(job_path), tuple(pages)
+        with server._lock:
+            server._scene.update(page=pages[0], pages=list(pages))
+        return server
 
     # --- public API --------------------------------------------------------------------------
 
@@ -344,6 +355,7 @@ class ViewServer:
                             ink_overrides=self._overrides,
                             camera={**CAMERA, **L.capture_size(render.face_size_for(static.gloss))},
                             light_grid=(16, 12))
+            scene.update(page=int(self.opts.get("page") or 1), pages=list(self._pages))
             self._static, self._inks, self._scene = static, inks, scene
             self._layers = {k: (None if a is None else (a.tobytes(), a.shape)) for k, a in arrays.items()}
             if self._light_tracker is None or self._light_tracker.face_size != scene["face_size"]:
@@ -478,6 +490,27 @@ class ViewServer:
                     raise InputError(f"the job has no separation {name!r} (it has {', '.join(self._base_job.names)})")
                 (off.discard if on else off.add)(name)
             self._overrides, self._off = overrides, off
+            self._rebuild()
+            return self.scene()
+
+    def post_page(self, body: dict) -> dict:
+        """``/api/page`` {"page": N}: show page N of the ``--pages`` selection (read at view
+        resolution as at start; ink edits and hidden separations are the page's own, so they are
+        reset). Returns the new scene; InputError for a page not selected."""
+        page = body.get("page")
+        if isinstance(page, bool) or not isinstance(page, int) or page not in self._pages:
+            raise InputError(f"'page' must be one of the pages shown ({', '.join(map(str, self._pages))}), "
+                             f"got {page!r}")
+        if self._job_path is None:
+            raise InputError("this viewer was built on a job in memory: it has no other page")
+        if self._normals is not None and page != self.opts.get("page"):
+            raise InputError("--normal-map belongs to one page: the page cannot be switched with it")
+        opts = {**self.opts, "page": page}
+        job = L.read_view_job(self._job_path, opts, view_dpi=opts["view_dpi"])  # outside the lock: slow
+        self._library.resolve(job.names, source=job.source)  # unknown inks: InkError, the page shown stays
+        with self._lock:
+            self.opts, self._base_job = opts, job
+            self._overrides, self._off = {}, set()
             self._rebuild()
             return self.scene()
 
@@ -672,6 +705,8 @@ class ViewServer:
                 return 200, body, OCTET, hdrs
             if path == "/api/inks":
                 return 200, _json(self.post_inks(_json_body(read_body(MAX_INKS_JSON_BYTES)))), JSON, {}
+            if path == "/api/page":
+                return 200, _json(self.post_page(_json_body(read_body(MAX_INKS_JSON_BYTES)))), JSON, {}
             if path == "/api/save-inks":
                 return 200, _json(self.save_inks(_json_body(read_body(MAX_INKS_JSON_BYTES), empty_ok=True))), JSON, {}
             if path == "/api/save-proof":
@@ -691,7 +726,7 @@ class ViewServer:
             print(f"inkproof view: {text}", file=sys.stderr, flush=True)
 
 
-_ROUTES = {"/api/scene", "/api/dfg", "/api/frame-image", "/api/frame", "/api/environment", "/api/inks",
+_ROUTES = {"/api/scene", "/api/dfg", "/api/frame-image", "/api/frame", "/api/environment", "/api/inks", "/api/page",
            "/api/save-inks", "/api/save-proof", "/api/report", "/api/report-pixels"}
 
 

@@ -84,6 +84,7 @@ async function main() {
   for (const name of scene.separations) state.separations[name] = scene.separations_on?.[name] ?? true;
   ui.$('job-name').textContent = scene.job;
   document.title = `inkproof view — ${scene.job}`;
+  buildPagePicker(scene);
 
   layoutCanvas();
   state.renderer = await createRenderer(ui.$('proof'), scene, { fetchBinary: api.fetchBinary, fetchText: api.fetchText });
@@ -100,6 +101,30 @@ async function main() {
   window.addEventListener('resize', () => layoutCanvas());
 
   await startViewing();
+}
+
+/**
+ * The page picker (`inkproof view job.pdf --pages 1,3-5`): shown for a selection of several pages;
+ * choosing one asks the server to show it (`api/page`, which re-reads the job) and reloads the page,
+ * which then builds everything for the new page's separations.
+ */
+function buildPagePicker(scene) {
+  const pages = scene.pages || [];
+  if (pages.length < 2) return;
+  const picker = ui.$('page-picker');
+  for (const n of pages) picker.add(new Option(String(n), String(n), false, n === scene.page));
+  picker.addEventListener('change', async () => {
+    picker.disabled = true;
+    try {
+      await api.postJSON('api/page', { page: Number(picker.value) });
+      location.reload();
+    } catch (error) {
+      picker.disabled = false;
+      picker.value = String(scene.page);
+      fail(error);
+    }
+  });
+  ui.$('page-picker-label').hidden = false;
 }
 
 /**
