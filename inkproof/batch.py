@@ -305,7 +305,7 @@ def proof_file(path: str, out_dir: str, staging: str, opts: dict, suffix: str, f
                 raise InputError("the PDF has no pages", p)
             pages = commands.select_pages(p, spec)
         else:
-            if spec is not None and p.is_file():
+            if spec is not None and p.exists():
                 commands.select_pages(p, spec)  # a raster job has one page: --pages 2 is its error
             n, pages = 1, [None]
     except Exception as e:  # noqa: BLE001 — every per-file failure is that file's row

@@ -132,8 +132,8 @@ def select_pages(job_path: str | Path, spec) -> list[int]:
     if not stream_is_pdf(path):
         try:
             return parse_pages(spec, 1)
-        except InputError as e:
-            raise InputError(f"--pages {spec}: {_bare(e)} (a raster job or plate set has one page)", path) from None
+        except InputError:
+            raise InputError(f"--pages {spec}: a raster job or plate set has one page (--pages 1 or all)", path) from None
     n = pdf_page_count(path)
     if n == 0:
         return []
@@ -171,7 +171,7 @@ def proof(job_path: str, output: str, opts: dict, *, stdout, stderr=None,
 
     check_writable(output, ANIMATION_FORMATS if opts["sweep"] else FORMATS)
     spec = page_spec(opts, default=1)
-    pages = select_pages(job_path, spec) if Path(job_path).is_file() else [1]  # missing: read_job says so
+    pages = select_pages(job_path, spec) if Path(job_path).exists() else [1]  # missing: read_job says so
     if not pages:
         raise InputError("the PDF has no pages", job_path)
     if opts["sweep"] and len(pages) > 1:

@@ -116,7 +116,7 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
         check_dpi = float(dpi or rules["check-dpi"])
         read = lambda n: read_pdf_samples(path, dpi=check_dpi, pages=[n], engine=pdf_engine)[0]  # uint8
     else:
-        if pages is not None and path.is_file():
+        if pages is not None and path.exists():
             select_pages(path, pages)  # one page: --pages 2 is an error
         numbers = [1]
         read = lambda n: read_job(path, dpi=dpi, spot_names=spot_names)

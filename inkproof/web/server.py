@@ -250,7 +250,7 @@ class ViewServer:
         _check_out_dir(out_dir)
         if opts.get("sweep"):
             raise InputError("--sweep is for inkproof proof; the viewer shows every view live")
-        pages = select_pages(job_path, page_spec(opts, default=1)) if Path(job_path).is_file() else [1]
+        pages = select_pages(job_path, page_spec(opts, default=1)) if Path(job_path).exists() else [1]
         if not pages:
             raise InputError("the PDF has no pages", job_path)
         opts = {**opts, "page": pages[0]}
