@@ -132,7 +132,7 @@ def output_names(files: list[Path]) -> dict[str, str]:
     shared (case-insensitively) takes ``-2``, ``-3``: no two jobs ever write one file."""
     if not files:
         return {}
-    parents = [os.path.dirname(os.path.realpath(f)) for f in files]
+    parents = [os.path.dirname(os.path.abspath(f)) for f in files]  # the folders as named (links not followed)
     root = os.path.commonpath(parents)
     bases = []
     for f, parent in zip(files, parents):

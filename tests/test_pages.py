@@ -114,7 +114,7 @@ def test_batch_has_a_row_for_every_page_and_every_input(tmp_path):
     assert code == ExitStatus.FAILED
     got = [(Path(r["file"]).name, r["page"], r["status"]) for r in rows(out)]
     assert got == [("bad.pdf", 1, "ok"), ("bad.pdf", 2, "error"), ("bad.pdf", 3, "ok"), ("none.pdf", None, "error")]
-    assert f"inkproof: error: {none}: the PDF has no pages" in err.splitlines()
+    assert err.splitlines().count(f"inkproof: error: {none}: the PDF has no pages") == 1
     assert any(line.startswith(f"inkproof: error: {bad}: page 2 at 72 dpi") for line in err.splitlines())
     assert sorted(p.name for p in out.glob("*.png")) == ["bad-p1.png", "bad-p3.png"]
     assert "2 proofed, 0 up to date, 2 failed" in stdout
