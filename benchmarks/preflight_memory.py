@@ -45,7 +45,7 @@ def measure(pdf: Path) -> tuple[int, float, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="1 and 12 pages (about a minute)")
+    ap.add_argument("--quick", action="store_true", help="1 and 12 pages only")
     args = ap.parse_args()
     counts = (1, 12) if args.quick else (1, 12, 52)
     peaks, seconds = {}, {}
