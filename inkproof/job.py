@@ -18,17 +18,26 @@ MM_PER_INCH = 25.4
 
 @dataclass(frozen=True)
 class SpotHint:
-    """What the job file itself says a spot ink looks like (Photoshop DisplayInfo, resource 1077).
+    """What the job file itself says a spot ink looks like: a PDF colorant's alternate colour
+    (``source="file alternate"``, ISO 32000-1 §8.6.6.4) or Photoshop's DisplayInfo (resource 1077,
+    ``source="Photoshop display colour"``).
 
-    ``color_space`` is the file's own colour-space name (``"Lab"``, ``"RGB"``, ``"CMYK"``, ``"HSB"``…)
-    and ``values`` its components in that space's natural units (Lab: L 0–100, a/b −128–127;
-    RGB/CMYK: fractions 0–1); ``solidity`` is the ink's opacity 0–1. Informational: the ink
-    library, not the file, defines how an ink renders.
+    ``color_space`` is ``"Lab"``, ``"RGB"``, ``"CMYK"``, ``"Gray"`` or ``"HSB"`` (Photoshop may give
+    others, which are kept by name) and ``values`` the solid's components in that space's natural
+    units (Lab: L 0–100, a/b −128–127; RGB/CMYK/Gray/HSB: fractions 0–1; Gray 1 = white);
+    ``solidity`` the ink's opacity 0–1 (Photoshop), ``tints`` the alternate along the tint
+    ((level, values) pairs, levels ascending in [0, 1], the PDF tint transform evaluated by the PDF
+    engine; empty for Photoshop). ``description`` says where the colour came from (the PDF's alternate
+    space). The ink library and ``--inks`` come first; ``inkproof.inks.InkLibrary.for_job`` turns a
+    hint into an ink only for a separation they do not define.
     """
 
     color_space: str
     values: tuple[float, ...]
     solidity: float | None = None
+    source: str = field(default="Photoshop display colour", repr=False)
+    tints: tuple[tuple[float, tuple[float, ...]], ...] = field(default=(), repr=False)
+    description: str = field(default="", repr=False)
 
 
 @dataclass(frozen=True)

@@ -68,7 +68,7 @@ import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 from urllib.parse import unquote_to_bytes
@@ -76,7 +76,7 @@ from urllib.parse import unquote_to_bytes
 import numpy as np
 
 from inkproof.errors import DeviceError, InputError
-from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job, Separation
+from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job, Separation, SpotHint
 
 __all__ = [
     "DEFAULT_DPI",
@@ -315,6 +315,8 @@ class _PageInfo:
     shown: _Rect  # the box that is shown, intersected with the media box
     box_note: str | None
     inks: tuple[str, ...]  # spot inks MuPDF finds in the page's resources, in its order
+    colorants: "PageColorants | None" = None  # their alternates, and the spots MuPDF would lose
+    engine_note: str | None = None  # why the page is drawn by another engine than asked (_fallback)
 
 
 @dataclass(frozen=True)
@@ -448,7 +450,7 @@ def _page_info(mupdf, doc, number: int, box: Box) -> _PageInfo:
     inks = ()
     if seps.m_internal:
         inks = tuple(_ink_name(mupdf.fz_separation_name(seps, i)) for i in range(mupdf.fz_count_separations(seps)))
-    return _PageInfo(number, media, shown, note, inks)
+    return _PageInfo(number, media, shown, note, inks, page_colorants(mupdf, mupdf.pdf_page_from_fz_page(page).obj()))
 
 
 def _read_structure(path: Path, pages, box: Box) -> _DocInfo:
@@ -496,6 +498,226 @@ def pdf_page_count(path: str | Path) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# Colorants a page declares: their alternates, and the spots MuPDF would not keep as plates
+
+#: Tint levels at which a colorant's tint transform is evaluated for its tint curve (``SpotHint.tints``).
+ALTERNATE_TINT_LEVELS = tuple(i / 10 for i in range(0, 11))
+#: Shading types whose spot colorants MuPDF's draw device paints in CMYK instead of in their own
+#: plate (measured with PyMuPDF 1.28.2: function-based type 1 and the mesh types 4–7 lose the
+#: spot, axial 2 and radial 3 keep it; tests/test_alternates.py). A page with one is drawn by
+#: Ghostscript, whose tiffsep keeps every spot.
+MUPDF_LOSES_SHADING_TYPES = frozenset({1, 4, 5, 6, 7})
+#: MuPDF draws at most this many colorants in one colour space (``FZ_MAX_COLORS``) and keeps at
+#: most ``FZ_MAX_SEPARATIONS`` (64) plates; a page past either is drawn by Ghostscript.
+MUPDF_MAX_COLORANTS = 32
+MUPDF_MAX_SEPARATIONS = 64
+#: Bound on the objects visited when reading one page's colour spaces (a resource graph can be
+#: made arbitrarily large or deep); what lies beyond is not read, with a note.
+_COLORANT_VISITS = 20000
+_NOT_PLATES = ("All", "None")
+
+
+@dataclass(frozen=True)
+class PageColorants:
+    """The spot colorants one page declares (its resources, nested forms, patterns, shadings,
+    images; ISO 32000-1 §8.6.6.4–5). ``alternates``: spot name → its alternate colour, evaluated by
+    MuPDF (a ``SpotHint`` with ``source="file alternate"``); ``lost``: spot name → why MuPDF's draw
+    device would not give it a plate of its own; ``notes``: what could not be read."""
+
+    alternates: dict[str, SpotHint]
+    lost: dict[str, str]
+    notes: tuple[str, ...] = ()
+
+
+_LAB_ICC = None
+_FZ_COLORSPACE_LAB = 5  # enum fz_colorspace_type (NONE, GRAY, RGB, BGR, CMYK, LAB, …), not exported
+
+
+def _lab_colorspace(mupdf):
+    """A MuPDF colour space for CIELAB D50 (LittleCMS's Lab v4 profile): MuPDF converts into an
+    ICC colour space but not into its own Lab, so alternates are read through this one."""
+    global _LAB_ICC
+    if _LAB_ICC is None:
+        from PIL import ImageCms
+
+        data = ImageCms.ImageCmsProfile(ImageCms.createProfile("LAB", 5000)).tobytes()
+        _LAB_ICC = mupdf.fz_new_icc_colorspace(_FZ_COLORSPACE_LAB, 0, "Lab D50",
+                                               mupdf.fz_new_buffer_from_copied_data(data))
+    return _LAB_ICC
+
+
+def _alternate_target(mupdf, alt) -> tuple[str, object, str]:
+    """(our space name, MuPDF destination colour space, description) for an alternate space object:
+    device spaces are read as they are (their values go through the press or sRGB profile later),
+    everything else (Lab, ICCBased, CalRGB, CalGray) as CIELAB D50 through its own definition."""
+    alt = mupdf.pdf_resolve_indirect(alt)
+    family = _pdf_name(mupdf, alt) or (_pdf_name(mupdf, mupdf.pdf_array_get(alt, 0))
+                                       if mupdf.pdf_is_array(alt) else None) or "?"
+    if family in ("DeviceCMYK", "CMYK"):
+        return "CMYK", mupdf.fz_device_cmyk(), "DeviceCMYK"
+    if family in ("DeviceRGB", "RGB"):
+        return "RGB", mupdf.fz_device_rgb(), "DeviceRGB"
+    if family in ("DeviceGray", "G"):
+        return "Gray", mupdf.fz_device_gray(), "DeviceGray"
+    if family == "ICCBased":
+        stream = mupdf.pdf_array_get(alt, 1)
+        n = mupdf.pdf_dict_get_int(stream, mupdf.pdf_new_name("N"))
+        return "Lab", _lab_colorspace(mupdf), f"ICCBased ({n} components, through its profile)"
+    return "Lab", _lab_colorspace(mupdf), family
+
+
+def _evaluate_alternate(mupdf, cs_obj, index: int, n: int, alt) -> SpotHint:
+    """Colorant ``index`` of the ``n``-colorant space ``cs_obj`` at each ``ALTERNATE_TINT_LEVELS``
+    level (the others at 0), through its tint transform into its alternate space — MuPDF's own
+    evaluation (``fz_convert_color``), so the proof sees the alternate MuPDF would draw."""
+    space, target, description = _alternate_target(mupdf, alt)
+    cs = mupdf.pdf_load_colorspace(cs_obj)
+    params = mupdf.FzColorParams()
+    if space == "Lab":
+        params.ri = 3  # absolute colorimetric: an ICC alternate keeps its own white point
+    tints = []
+    for t in ALTERNATE_TINT_LEVELS:
+        v = mupdf.new_floats(n)
+        for i in range(n):
+            mupdf.floats_setitem(v, i, t if i == index else 0.0)
+        out = mupdf.fz_convert_color(cs, v, target, mupdf.FzColorspace(), params)
+        if space == "Lab":  # ICC Lab encoding: L/100, (a + 128)/255, (b + 128)/255
+            values = (out[0] * 100.0, out[1] * 255.0 - 128.0, out[2] * 255.0 - 128.0)
+        elif space == "Gray":  # DeviceGray in a CMYK job is black ink: K = 1 − gray
+            values = (0.0, 0.0, 0.0, 1.0 - out[0])
+        else:
+            values = tuple(out[: 4 if space == "CMYK" else 3])
+        tints.append((t, tuple(round(float(x), 6) for x in values)))
+    space = "CMYK" if space == "Gray" else space
+    return SpotHint(space, tints[-1][1], None, "file alternate", tuple(tints), description)
+
+
+def page_colorants(mupdf, page_obj) -> PageColorants:
+    """Every spot colorant a page's resources declare, with its alternate (``PageColorants``).
+
+    Walks the page's resource dictionary and everything it reaches — colour spaces (Separation,
+    DeviceN with its NChannel colorants, Indexed and Pattern bases), shadings, patterns, form and
+    image XObjects, soft masks — each object once, at most ``_COLORANT_VISITS`` of them. A spot in a
+    shading of a ``MUPDF_LOSES_SHADING_TYPES`` type, or in a space of more than
+    ``MUPDF_MAX_COLORANTS`` colorants, or on a page of more than ``MUPDF_MAX_SEPARATIONS`` spots, is
+    ``lost`` to MuPDF. Damaged objects are skipped (a note), never an error: the page is still drawn.
+    """
+    name = mupdf.pdf_new_name
+    alternates: dict[str, SpotHint] = {}
+    lost: dict[str, str] = {}
+    notes: list[str] = []
+    seen: set[int] = set()
+    budget = [_COLORANT_VISITS]
+
+    def first_visit(obj) -> bool:
+        if budget[0] <= 0:
+            return False
+        budget[0] -= 1
+        if mupdf.pdf_is_indirect(obj):
+            num = mupdf.pdf_to_num(obj)
+            if num in seen:
+                return False
+            seen.add(num)
+        return True
+
+    def values(d):
+        d = mupdf.pdf_resolve_indirect(d)
+        if not mupdf.pdf_is_dict(d):
+            return []
+        return [mupdf.pdf_dict_get_val(d, i) for i in range(mupdf.pdf_dict_len(d))]
+
+    def colour_space(obj, shading_type: int | None = None):
+        if not first_visit(obj) and shading_type is None:
+            return
+        arr = mupdf.pdf_resolve_indirect(obj)
+        if not mupdf.pdf_is_array(arr) or mupdf.pdf_array_len(arr) < 2:
+            return
+        family = _pdf_name(mupdf, mupdf.pdf_array_get(arr, 0))
+        if family in ("Indexed", "I", "Pattern"):
+            colour_space(mupdf.pdf_array_get(arr, 1), shading_type)
+            return
+        if family == "Separation":
+            names = [_pdf_name(mupdf, mupdf.pdf_array_get(arr, 1))]
+        elif family == "DeviceN":
+            arr_names = mupdf.pdf_resolve_indirect(mupdf.pdf_array_get(arr, 1))
+            names = [_pdf_name(mupdf, mupdf.pdf_array_get(arr_names, i))
+                     for i in range(mupdf.pdf_array_len(arr_names))]
+            attrs = mupdf.pdf_array_get(arr, 4)
+            for sep in values(mupdf.pdf_dict_get(mupdf.pdf_resolve_indirect(attrs), name("Colorants"))):
+                colour_space(sep, shading_type)  # NChannel: each colorant's own Separation first
+        else:
+            return
+        if any(n is None for n in names) or mupdf.pdf_array_len(arr) < 4:
+            return
+        names = [_ink_name(n) for n in names]
+        spots = [n for n in names if n not in PROCESS_INKS and n not in _NOT_PLATES]
+        for i, n in enumerate(names):
+            if n not in spots:
+                continue
+            if shading_type in MUPDF_LOSES_SHADING_TYPES:
+                lost.setdefault(n, f"used in a type {shading_type} shading, which MuPDF paints in CMYK")
+            if len(names) > MUPDF_MAX_COLORANTS:
+                lost.setdefault(n, f"in a colour space of {len(names)} colorants (MuPDF draws at most "
+                                   f"{MUPDF_MAX_COLORANTS})")
+            if n not in alternates:
+                try:
+                    alternates[n] = _evaluate_alternate(mupdf, arr, i, len(names), mupdf.pdf_array_get(arr, 2))
+                except _mupdf_errors() as e:
+                    notes.append(f"the alternate colour of spot {n!r} is unreadable ({_mupdf_message(e)})")
+
+    def shading(obj):
+        if not first_visit(obj):
+            return
+        d = mupdf.pdf_resolve_indirect(obj)
+        kind = mupdf.pdf_dict_get_int(d, name("ShadingType"))
+        colour_space(mupdf.pdf_dict_get(d, name("ColorSpace")), kind)
+
+    def resources(res):
+        if not first_visit(res):
+            return
+        res = mupdf.pdf_resolve_indirect(res)
+        if not mupdf.pdf_is_dict(res):
+            return
+        for cs in values(mupdf.pdf_dict_get(res, name("ColorSpace"))):
+            colour_space(cs)
+        for sh in values(mupdf.pdf_dict_get(res, name("Shading"))):
+            shading(sh)
+        for pat in values(mupdf.pdf_dict_get(res, name("Pattern"))):
+            p = mupdf.pdf_resolve_indirect(pat)
+            if mupdf.pdf_dict_get_int(p, name("PatternType")) == 2:
+                shading(mupdf.pdf_dict_get(p, name("Shading")))
+            elif first_visit(pat):
+                resources(mupdf.pdf_dict_get(p, name("Resources")))
+        for xo in values(mupdf.pdf_dict_get(res, name("XObject"))):
+            if not first_visit(xo):
+                continue
+            x = mupdf.pdf_resolve_indirect(xo)
+            if _pdf_name(mupdf, mupdf.pdf_dict_get(x, name("Subtype"))) == "Image":
+                colour_space(mupdf.pdf_dict_get(x, name("ColorSpace")))
+            else:
+                resources(mupdf.pdf_dict_get(x, name("Resources")))
+        for gs in values(mupdf.pdf_dict_get(res, name("ExtGState"))):
+            smask = mupdf.pdf_dict_get(mupdf.pdf_resolve_indirect(gs), name("SMask"))
+            if mupdf.pdf_is_dict(smask):
+                group = mupdf.pdf_dict_get(mupdf.pdf_resolve_indirect(smask), name("G"))
+                if first_visit(group):
+                    resources(mupdf.pdf_dict_get(mupdf.pdf_resolve_indirect(group), name("Resources")))
+
+    try:
+        resources(mupdf.pdf_dict_get_inheritable(page_obj, name("Resources")))
+    except _mupdf_errors() as e:
+        notes.append(f"the page's colour spaces are partly unreadable ({_mupdf_message(e)})")
+    if budget[0] <= 0:
+        notes.append(f"the page's resources reach more than {_COLORANT_VISITS} objects: the rest was not "
+                     "searched for spot colours")
+    if len(alternates) > MUPDF_MAX_SEPARATIONS:
+        for n in alternates:
+            lost.setdefault(n, f"one of {len(alternates)} spots on the page (MuPDF keeps at most "
+                               f"{MUPDF_MAX_SEPARATIONS})")
+    return PageColorants(alternates, lost, tuple(notes))
+
+
+# --------------------------------------------------------------------------------------------
 # Geometry shared by both engines
 
 
@@ -539,6 +761,10 @@ def _page_notes(page: _PageInfo, doc: _DocInfo, box: Box, engine_note: str, note
     for name in unpainted:
         page_notes.append(f"spot ink {name!r} is declared on page {page.number} but prints nothing in "
                           f"the {_BOX_NAMES[box]}: no plate")
+    if page.colorants is not None:
+        page_notes += list(page.colorants.notes)
+    if page.engine_note:
+        page_notes.append(page.engine_note)
     return tuple(dict.fromkeys(page_notes + list(doc.notes) + notes))  # the worker re-reports repairs
 
 
@@ -557,6 +783,8 @@ class PdfPageSamples:
     icc_profile: bytes | None = None
     icc_description: str | None = None
     notes: tuple[str, ...] = ()
+    #: spot name → its alternate colour (``Separation.hint`` of ``job()``)
+    hints: dict = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -570,7 +798,8 @@ class PdfPageSamples:
         return (w * MM_PER_INCH / self.dpi[0], h * MM_PER_INCH / self.dpi[1])
 
     def job(self) -> Job:
-        return Job(tuple(Separation(n, _coverage_u8(v)) for n, v in zip(self.names, self.samples)), self.dpi,
+        return Job(tuple(Separation(n, _coverage_u8(v), self.hints.get(n)) for n, v in zip(self.names, self.samples)),
+                   self.dpi,
                    self.source, self.icc_profile, self.icc_description, self.notes)
 
 
@@ -587,11 +816,18 @@ def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo
         (painted if coverage.any() else unpainted).append((name, coverage))
     plates += painted
     page_notes = _page_notes(page, doc, box, engine_note, notes, [n for n, _ in painted], [n for n, _ in unpainted])
+    hints = _hints(page, [n for n, _ in painted])
     if dtype == np.uint8:
         return PdfPageSamples(tuple(n for n, _ in plates), tuple(c for _, c in plates), (dpi, dpi), path,
-                              doc.icc_profile, doc.icc_description, page_notes)
-    return Job(tuple(Separation(n, c) for n, c in plates), (dpi, dpi), path, doc.icc_profile, doc.icc_description,
-               page_notes)
+                              doc.icc_profile, doc.icc_description, page_notes, hints)
+    return Job(tuple(Separation(n, c, hints.get(n)) for n, c in plates), (dpi, dpi), path, doc.icc_profile,
+               doc.icc_description, page_notes)
+
+
+def _hints(page: _PageInfo, painted: Sequence[str]) -> dict[str, SpotHint]:
+    """The alternates of the painted spots (``Separation.hint``)."""
+    alternates = page.colorants.alternates if page.colorants is not None else {}
+    return {n: alternates[n] for n in painted if n in alternates}
 
 
 def _coverage_u8(samples: np.ndarray) -> np.ndarray:
@@ -1145,6 +1381,7 @@ class PdfPageBands:
         unpainted = [raster.inks[i] for i in spots if not printed[i]]
         self._channels = [raster.inks.index(n) for n in PROCESS_INKS] + [raster.inks.index(n) for n in painted]
         self.names = PROCESS_INKS + tuple(painted)
+        self.hints = _hints(info, painted)
         self.notes = _page_notes(info, doc, box, engine_note, notes, painted, unpainted)
         #: what the engine warned about while drawing the bands, after ``notes`` were fixed (notes
         #: starting with ``WARNING_PREFIX``: the page may have lost objects)
@@ -1209,6 +1446,11 @@ def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, 
         if engine != "gs":
             worker.close()
         raise
+    if engine != "gs":
+        doc = _fallback(doc)
+        if _drawn_by_gs(doc.pages[0]):
+            worker.close()
+            engine = "gs"
     info = doc.pages[0]
     notes: list[str] = []
     if engine == "gs":
@@ -1299,9 +1541,44 @@ def _read(path, dpi, pages, engine, box, timeout, memory_mb, *, samples: bool):
         return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout), samples)
     worker = _MupdfWorker(path, float(timeout), float(memory_mb))  # its imports overlap the structure read
     try:
-        return _render_mupdf(worker, path, _read_structure(path, pages, box), dpi, box, samples)
+        doc = _fallback(_read_structure(path, pages, box))
+        by_gs = [p for p in doc.pages if _drawn_by_gs(p)]
+        own = replace(doc, pages=tuple(p for p in doc.pages if not _drawn_by_gs(p)))
+        out = dict(zip((p.number for p in own.pages), _render_mupdf(worker, path, own, dpi, box, samples)))
     finally:
         worker.close()
+    if by_gs:
+        gs_doc = replace(doc, pages=tuple(by_gs))
+        out.update(zip((p.number for p in gs_doc.pages), _render_gs(path, gs_doc, dpi, box, float(timeout), samples)))
+    return [out[p.number] for p in doc.pages]
+
+
+_FALLBACK_PREFIX = "drawn by Ghostscript instead of MuPDF: "
+
+
+def _drawn_by_gs(info: _PageInfo) -> bool:
+    return bool(info.engine_note) and info.engine_note.startswith(_FALLBACK_PREFIX)
+
+
+def _fallback(doc: _DocInfo) -> _DocInfo:
+    """The MuPDF engine's pages, each marked (``_PageInfo.engine_note``) when MuPDF would not keep one
+    of its spots as a plate (``PageColorants.lost``): drawn by Ghostscript when it is installed,
+    else drawn by MuPDF with a warning naming each lost ink."""
+    pages = []
+    have_gs = shutil.which("gs") is not None
+    for info in doc.pages:
+        lost = info.colorants.lost if info.colorants is not None else {}
+        if lost:
+            why = "; ".join(f"spot {n!r} is {r}" for n, r in lost.items())
+            if have_gs:
+                info = replace(info, engine_note=f"{_FALLBACK_PREFIX}{why}")
+            else:
+                inks = ", ".join(repr(n) for n in lost)
+                info = replace(info, engine_note=f"{WARNING_PREFIX}MuPDF loses the plate of {inks} ({why}): "
+                                                 f"the ink is proofed as CMYK; {_INSTALL_GS} to draw the page "
+                                                 "with Ghostscript")
+        pages.append(info)
+    return replace(doc, pages=tuple(pages))
 
 
 def reader_warnings(notes: Sequence[str]) -> list[str]:
