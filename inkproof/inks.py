@@ -41,19 +41,24 @@ a silent guess.
 from __future__ import annotations
 
 import hashlib
+import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Iterable, Literal
+from typing import Iterable, Literal, Mapping
 
 import numpy as np
 
 from inkproof.color.cxf import (CxfColor, Reflectance, check_reflectance, read_cxf,
                                 reflectance_to_lab_d50)
 from inkproof.errors import InkError, InkproofError
+from inkproof.job import SpotHint
 from inkproof.resources import profiles_dir
 
-InkKind = Literal["process", "spot", "metallic"]
+InkKind = Literal["process", "spot", "metallic", "technical"]
+#: Where an ink's definition came from (recorded in proofs, batch.csv and preflight's ink table).
+InkSource = Literal["library", "--inks", "file alternate", "Photoshop display colour", "metal model",
+                    "technical"]
 Lab = tuple[float, float, float]
 
 #: Keys that define an ink's colour; a later file giving one of the first three replaces them all.
@@ -102,6 +107,9 @@ class Ink:
     reflectance: Reflectance | None = None
     tints: InkTints | None = None
     colour_source: str = "lab_d50"
+    #: where the definition came from (``InkSource``) and what the proof must say about it
+    source: str = "library"
+    note: str = ""
 
     @property
     def is_metallic(self) -> bool:
@@ -338,7 +346,9 @@ class InkLibrary:
                     raise InkError(f"ink {name!r}: expected a table", f)
                 base = tables.get(name, ({}, ""))[0]
                 tables[name] = (_merge(base, table), str(f))  # a later file overrides key by key
-        inks = [_ink_from_table(n, t, origin) for n, (t, origin) in tables.items()]
+        shipped = {str(f) for f in files[: len(files) - len(list(extra))]}
+        inks = [replace(_ink_from_table(n, t, origin), source="library" if origin in shipped else "--inks")
+                for n, (t, origin) in tables.items()]
         cxf_files = sorted({Path(t["cxf"]) for t, _ in tables.values() if isinstance(t.get("cxf"), str)})
         return cls(inks, [*files, *cxf_files])  # CxF files count in the library's digest
 
@@ -359,17 +369,74 @@ class InkLibrary:
         return None
 
     def resolve(self, names: Iterable[str], *, source: str | Path | None = None) -> dict[str, Ink]:
-        """Separation name → Ink for every name; the first unknown one raises ``InkError``."""
+        """Separation name → Ink for every name; the first unknown one raises ``InkError`` naming
+        the file (``source``) and the ink. Inks the job itself defines are added by ``for_job``."""
         out = {}
         for name in names:
             ink = self.find(name)
             if ink is None:
                 known = ", ".join(sorted(self._inks))
                 raise InkError(
-                    f"separation {name!r} has no ink definition (known: {known}); "
-                    "add it with --inks FILE", source)
+                    f"separation {name!r} has no ink definition and the file gives it no alternate colour; "
+                    f"add it with --inks FILE (known: {known})", source)
             out[name] = ink
         return out
+
+    def for_job(self, hints: Mapping[str, SpotHint | None], *, press=None, intent: str = "absolute",
+                metallic: Iterable[str] = ()) -> "InkLibrary":
+        """This library plus the inks a job defines itself: ``hints`` maps each separation name to
+        what the file says it looks like (``Separation.hint``, None: nothing). Resolution order per
+        separation — the first that applies wins, its ``Ink.source`` says which:
+
+        1. the library and ``--inks`` files (``find``: name, alias, folded name) — "library" / "--inks";
+        2. ``classify(name)`` says it is no ink (technical or finishing) — "technical", never printed;
+        3. the file's own colour: a PDF alternate ("file alternate", its tint curve as ``Ink.tints``)
+           or Photoshop's DisplayInfo ("Photoshop display colour", solidity as ``opacity``); CMYK
+           through ``press`` (``inkproof.color.spot``);
+        4. a name that reads as a metallic ink (``metal_family``) with no colour at all: the metal
+           model itself (the library's Gold, Silver or Copper) — "metal model".
+
+        A name that reads as metallic (or is in ``metallic``, ``--metallic NAME``) but resolved to
+        a matte ink at 1 or 3 becomes metallic: its colour stays, its gloss is the model's (gold,
+        silver or copper from the name, else from the colour's hue), and ``Ink.note`` says so.
+        Names none of this resolves stay unknown: ``resolve`` raises for them."""
+        forced_names = {_fold(n) for n in metallic}
+        inks = dict(self._inks)
+        for name, hint in hints.items():
+            found = ink = self.find(name)
+            if ink is None and classify(name) is not None:
+                ink = Ink(name, "technical", (100.0, 0.0, 0.0), source="technical",
+                          note=f"{name!r} is a {classify(name)} separation: listed, not printed as ink")
+            elif ink is None and hint is not None:
+                ink = _ink_from_hint(name, hint, press, intent)
+            forced = _fold(name) in forced_names
+            family = metal_family(name, None if ink is None else ink.lab_d50)
+            if ink is None and family is not None and self._metal_model(family) is not None:
+                model = self._metal_model(family)
+                ink = replace(model, name=name, aliases=(), source="metal model",
+                              note=f"{name!r} has no definition and no colour in the file: proofed with the "
+                                   f"{family} metal model ({model.name} of {model.origin})")
+            elif ink is not None and ink.kind == "spot" and (
+                    forced or (family is not None and ink.source not in ("library", "--inks"))):
+                ink = self._as_metal(name, ink, family or metal_family_from_lab(ink.lab_d50), forced)
+            if ink is not None and ink is not found:
+                inks[name] = ink
+        return InkLibrary(inks.values(), self.sources)
+
+    def _metal_model(self, family: str) -> Ink | None:
+        ink = self._inks.get(_METAL_MODELS[family])
+        return ink if ink is not None and ink.is_metallic else None
+
+    def _as_metal(self, name: str, ink: Ink, family: str, forced: bool) -> Ink:
+        model = self._metal_model(family)
+        if model is None:
+            return ink
+        why = "--metallic" if forced else "its name"
+        return replace(ink, kind="metallic", metal_f0=model.metal_f0, metal_n=model.metal_n, metal_k=model.metal_k,
+                       metal_fraction=model.metal_fraction, roughness=model.roughness,
+                       opacity=max(ink.opacity, model.opacity),
+                       note=(f"{name!r} is proofed as metal ({family} model, from {why}); its colour is the "
+                             f"{ink.source} {tuple(round(v, 1) for v in ink.lab_d50)}, a matte colour"))
 
     def digest(self) -> str:
         """SHA-256 (first 16 hex digits) of the library files' contents (TOML and CxF), for provenance."""
@@ -382,3 +449,128 @@ class InkLibrary:
 def metal_f0_array(ink: Ink) -> np.ndarray:
     """(3,) float32 linear Rec. 709 f0 of a metallic ink."""
     return np.asarray(ink.metal_f0, np.float32)
+
+
+# --------------------------------------------------------------------------------------------
+# Inks the job defines: names that say "metal", technical separations, the file's own colours
+
+#: Metal family → the library ink whose gloss is the model for it.
+_METAL_MODELS = {"gold": "Gold", "silver": "Silver", "copper": "Copper"}
+#: Words that name a metal ink, whole words (case-insensitive, accents kept), with their family
+#: ("metallic": a metal of unknown colour, chosen from the ink's hue). English, German, French,
+#: Spanish, Italian, Portuguese, Dutch, Swedish. A word must stand alone ("Marigold", "Goldenrod",
+#: "Frame" and "Coral" are not metallic; "Golden Yellow" is a yellow). German compounds ending in
+#: -farbe / -folie / -druck ("Goldfarbe") count.
+_METAL_WORDS = {
+    "gold": "gold", "oro": "gold", "or": "gold", "ouro": "gold", "goud": "gold", "guld": "gold", "brass": "gold",
+    "messing": "gold",
+    "silver": "silver", "silber": "silver", "argent": "silver", "plata": "silver", "argento": "silver",
+    "prata": "silver", "zilver": "silver", "aluminium": "silver", "aluminum": "silver", "platinum": "silver",
+    "platin": "silver",
+    "copper": "copper", "kupfer": "copper", "cuivre": "copper", "cobre": "copper", "rame": "copper",
+    "koper": "copper", "koppar": "copper", "bronze": "copper", "bronce": "copper", "bronzo": "copper",
+    "metallic": "metallic", "metallics": "metallic", "metal": "metallic", "metallisch": "metallic",
+    "métallisé": "metallic", "metallise": "metallic", "métallique": "metallic", "metálico": "metallic",
+    "metalico": "metallic", "metalizado": "metallic", "metallizzato": "metallic", "metallico": "metallic",
+    "foil": "metallic", "folie": "metallic", "feuille": "metallic", "lamina": "metallic",
+}
+_WORD = re.compile(r"[^\W\d_]+", re.UNICODE)
+_GERMAN_COMPOUND = re.compile(r"(.+?)(farbe|folie|druck|ton|lack)$")
+#: PANTONE metallics: 871–877 C/U, PANTONE Metallics 8001–8965, Premium Metallics 10101–10399.
+_PANTONE_METAL = re.compile(r"\bpantone\s*(?:metallic\s*)?(87[1-7]|8\d{3}|10[1-3]\d{2})\s*[a-z]{0,3}\s*$",
+                            re.IGNORECASE)
+_PANTONE_FAMILY = {"871": "gold", "872": "gold", "873": "gold", "874": "gold", "875": "gold", "876": "copper",
+                   "877": "silver"}
+
+
+def metal_family(name: str, lab_d50=None) -> str | None:
+    """``"gold"``, ``"silver"`` or ``"copper"`` when ``name`` reads as a metallic ink, else None.
+
+    By name: PANTONE 871–877 (C, U …; 871–875 gold, 876 copper/bronze, 877 silver), PANTONE
+    Metallics 8xxx and Premium Metallics 10xxx, or a whole word of ``_METAL_WORDS``. A word naming
+    no colour ("Metallic", "Foil", an 8xxx/10xxx number) takes its family from ``lab_d50`` (the ink's
+    colour, ``metal_family_from_lab``; silver without one).
+
+    >>> [metal_family(n) for n in ("PANTONE 872 C", "Goldfarbe", "Or 871", "Marigold", "Golden Yellow")]
+    ['gold', 'gold', 'gold', None, None]
+    >>> metal_family("PANTONE 10125 C", (60.0, 20.0, 30.0)), metal_family("Argento"), metal_family("Rame")
+    ('copper', 'silver', 'copper')
+    """
+    m = _PANTONE_METAL.search(name.strip())
+    family = None
+    if m:
+        family = _PANTONE_FAMILY.get(m[1], "metallic")
+    else:
+        for word in _WORD.findall(name.casefold()):
+            c = _GERMAN_COMPOUND.fullmatch(word)
+            hit = _METAL_WORDS.get(word) or (c and _METAL_WORDS.get(c[1]))
+            if hit and (family is None or family == "metallic"):
+                family = hit
+    if family == "metallic":
+        family = metal_family_from_lab(lab_d50) if lab_d50 is not None else "silver"
+    return family
+
+
+def metal_family_from_lab(lab_d50) -> str:
+    """The metal a colour looks like: chroma C*ab < 12 → silver; hue 20–65° → copper; 65–115° → gold;
+    any other hue (a tinted metallic: blue, green, red) → silver (aluminium pigment under a
+    transparent colour, the usual make of coloured metallic inks)."""
+    L, a, b = (float(v) for v in lab_d50)
+    chroma, hue = float(np.hypot(a, b)), float(np.degrees(np.arctan2(b, a)) % 360.0)
+    if chroma < 12.0:
+        return "silver"
+    if 20.0 <= hue < 65.0:
+        return "copper"
+    if 65.0 <= hue < 115.0:
+        return "gold"
+    return "silver"
+
+
+#: Separation names that are no ink (the hook ``classify`` reads; the technical-separations work
+#: fills in the full ISO 19593-1 list). Whole words, case-insensitive.
+_TECHNICAL_WORDS = {"varnish": "finishing", "lack": "finishing", "lacquer": "finishing", "vernis": "finishing",
+                    "cut": "technical", "cutting": "technical", "cutter": "technical", "diecut": "technical",
+                    "die": "technical", "stanze": "technical", "stanzkontur": "technical", "crease": "technical",
+                    "creasing": "technical", "rill": "technical", "dimensions": "technical",
+                    "bemaßung": "technical", "annotation": "technical", "legend": "technical"}
+
+
+def classify(name: str) -> str | None:
+    """None for a printing ink, else what the separation is: ``"technical"`` (die line, crease,
+    dimensions, annotations) or ``"finishing"`` (varnish). The single hook for technical and
+    finishing separations (ISO 19593-1 processing steps): such a separation is listed, never
+    printed as an ink, unless the ink library or ``--inks`` defines it.
+
+    >>> classify("Varnish"), classify("Die Cut"), classify("PANTONE 485 C"), classify("Lackgrün")
+    ('finishing', 'technical', None, None)
+    """
+    for word in _WORD.findall(name.casefold().lstrip("*")):
+        if word in _TECHNICAL_WORDS:
+            return _TECHNICAL_WORDS[word]
+    return None
+
+
+def _ink_from_hint(name: str, hint: SpotHint, press, intent: str) -> Ink | None:
+    """The ink a job file's own colour for ``name`` defines (``InkLibrary.for_job`` step 3), or
+    None when that colour cannot be read (an unknown colour space, CMYK without a press)."""
+    from inkproof.color.spot import hint_lab_d50
+
+    lab = hint_lab_d50(hint.color_space, hint.values, press, intent)
+    if lab is None:
+        return None
+    tints = None
+    if hint.tints:
+        labs = [(t, hint_lab_d50(hint.color_space, v, press, intent)) for t, v in hint.tints]
+        if all(lv is not None for _, lv in labs):
+            zero = next((lv for t, lv in labs if t == 0.0), None)
+            levels = [(t, lv) for t, lv in labs if t > 0.0]
+            if levels and levels[-1][0] == 1.0:
+                tints = InkTints(tuple(t for t, _ in levels), tuple(lv for _, lv in levels), None, zero, None)
+                lab = levels[-1][1]
+    described = f"{hint.color_space} {tuple(round(float(v), 3) for v in hint.values)}"
+    if hint.description and hint.description != hint.color_space:
+        described += f" ({hint.description})"
+    return Ink(name, "spot", tuple(float(v) for v in lab),
+               opacity=float(min(max(hint.solidity, 0.0), 1.0)) if hint.solidity is not None else 0.0,
+               origin=f"{hint.source}: {described}", tints=tints, colour_source=hint.color_space,
+               source=hint.source)

@@ -23,7 +23,7 @@ from inkproof.errors import InputError, ProfileError
 from inkproof.gloss.environment import Environment
 from inkproof.gloss.maps import GlossMaps, gloss_maps
 from inkproof.inks import InkLibrary
-from inkproof.job import MM_PER_INCH, Job
+from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job
 
 ViewModel = Literal["per-pixel", "directional"]
 
@@ -41,6 +41,8 @@ class RenderSettings:
     view_model: ViewModel = "per-pixel"
     gloss_method: str = "split-sum"  # shading.SPECULAR_METHODS: split-sum (default), paper-mip, …
     ink_files: tuple[str, ...] = ()
+    #: separations proofed as metal whatever their definition says (``--metallic NAME``)
+    metallic: tuple[str, ...] = ()
     #: Spot-free pixels of a banded proof: "link" (the cached CMYK → display device link,
     #: clut.device_link, ΔE00 ≤ 0.18 to the exact chain) or "exact" (the float chain per pixel).
     #: The whole-page path always evaluates the exact chain.
@@ -100,17 +102,31 @@ def _press(job: Job, spec: str) -> icc.Profile:
     return icc.press_profile(spec)
 
 
+def job_library(job, settings: RenderSettings = RenderSettings(), library: InkLibrary | None = None) -> InkLibrary:
+    """The ink library for ``job`` (a ``Job`` or anything with ``separations`` or ``channels`` of
+    ``name`` + ``hint``, ``icc_profile`` and ``source``): ``settings.ink_files`` (or ``library``)
+    plus the inks the job defines itself (``InkLibrary.for_job``: its alternates and display
+    colours through the press profile, metallic names, ``settings.metallic``)."""
+    library = library or InkLibrary.load(settings.ink_files)
+    seps = getattr(job, "separations", None) or getattr(job, "channels", ())
+    hints = {s.name: s.hint for s in seps if s.name not in PROCESS_INKS}
+    if not hints or (not settings.metallic and all(library.find(n) is not None for n in hints)):
+        return library  # nothing to add (and a library made by this function is returned as it is)
+    press = _press(job, settings.press) if any(h is not None for h in hints.values()) else None
+    return library.for_job(hints, press=press, intent=settings.intent, metallic=settings.metallic)
+
+
 def prepare(job: Job, settings: RenderSettings = RenderSettings(), *, library: InkLibrary | None = None,
             normals: np.ndarray | None = None) -> StaticLayers:
     """The static layers of ``job``: diffuse proof and gloss maps. Raises InkError for unknown inks."""
-    library = library or InkLibrary.load(settings.ink_files)
+    library = job_library(job, settings, library)
     inks = library.resolve(job.names, source=job.source)
     press = _press(job, settings.press)
     lab_process = icc.cmyk_to_lab(job.cmyk(), press, intent=settings.intent)
     paper = icc.paper_lab(press, intent=settings.intent)
     first_process = next((i for i, s in enumerate(job.separations) if s.is_process), len(job.separations))
     layers = [SpotLayer(s.coverage, inks[s.name], under_process=i < first_process)
-              for i, s in enumerate(job.separations) if not s.is_process]
+              for i, s in enumerate(job.separations) if not s.is_process and inks[s.name].kind != "technical"]
     lab = compose_spots(lab_process, layers, paper)
     rgb = icc.lab_to_display(lab, settings.display)
     rgb_process = icc.lab_to_display(lab_process, settings.display) if layers else rgb
@@ -131,7 +147,8 @@ def prepare(job: Job, settings: RenderSettings = RenderSettings(), *, library: I
         "press_profile": {"name": press.name, "description": press.description, "sha256_16": press.digest},
         "intent": settings.intent,
         "display": settings.display,
-        "inks": {n: {"definition": i.name, "kind": i.kind, "file": i.origin, "colour": i.colour_source}
+        "inks": {n: {"definition": i.name, "kind": i.kind, "file": i.origin, "colour": i.colour_source,
+                     "source": i.source, **({"note": i.note} if i.note else {})}
                  for n, i in inks.items()},
         "cmyk_to_lab": "float32 AToB evaluation (inkproof.color.clut), multilinear",
         "ink_library_sha256_16": library.digest(),

@@ -266,7 +266,7 @@ class PdfBandSource(_RawBands):
         self.shape, self.dpi, self.notes = p.shape, p.dpi, p.notes
         self.icc_profile, self.icc_description = p.icc_profile, p.icc_description
         self.scratch = p.scratch  # Ghostscript's temporary plates (deleted by close), None for MuPDF
-        self.channels = tuple(BandChannel(n, i, False) for i, n in enumerate(p.names))
+        self.channels = tuple(BandChannel(n, i, False, p.hints.get(n)) for i, n in enumerate(p.names))
         self.maxval = 255.0
 
     @property
@@ -581,7 +581,8 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     from inkproof.errors import WriteError
     from inkproof.output import FORMATS, atomic_write, image_output
 
-    library = library or InkLibrary.load(settings.ink_files)
+    probe = source.band_job(np.zeros((1, 1, source.n_samples), source.sample_dtype))
+    library = render.job_library(probe, settings, library)  # + the inks the file defines itself
     library.resolve(source.names, source=source.path)  # unknown inks fail before any output
     settings = replace(settings, bloom=0.0)  # bloom spreads light across the picture: whole pages only
     face = face_size_for_inks(source.names, settings, library)
@@ -593,7 +594,6 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     n_bands = math.ceil(h / rows)
     icc_data = display_profile(settings.display).data
     # Provenance is the page's: prepare on one pixel of the job gives the same record as on the page.
-    probe = source.band_job(np.zeros((1, 1, source.n_samples), source.sample_dtype))
     provenance = render.prepare(probe, settings, library=library).provenance
     recorded = dict(provenance)
     recorded.update({"environment": env.source, "cube_face_px": env.face_size, "eye_mm": list(eye),
