@@ -54,7 +54,7 @@ from inkproof.cli import ExitStatus
 from inkproof.errors import InkproofError, InputError, OutputError, one_line
 
 JOB_SUFFIXES = (".tif", ".tiff", ".pdf")
-SUMMARY_FIELDS = ("file", "page", "status", "error", "inks", "time_s", "output", "bytes", "sha256")
+SUMMARY_FIELDS = ("file", "page", "status", "error", "inks", "time_s", "output", "bytes", "sha256", "ink_sources")
 #: ok: proofed and verified; skipped: up to date; error: see the row's error; cancelled: not done
 #: (the batch was stopped).
 STATUSES = ("ok", "skipped", "error", "cancelled")
@@ -73,6 +73,7 @@ class Row:
     output: str = ""
     bytes: int | None = None     # the output's size and SHA-256, as verified (ok, skipped)
     sha256: str = ""
+    ink_sources: list[str] = field(default_factory=list)  # "Name=source" per ink (inkproof.inks.InkSource)
 
 
 def expand_inputs(inputs: list[str]) -> list[Path]:
@@ -261,7 +262,8 @@ def proof_file(path: str, out_dir: str, staging: str, opts: dict, suffix: str, f
             size, digest = verify_output(staged, key, name=target, written=True)
             os.replace(staged, target)
             rows.append(asdict(Row(path, page, "ok", inks=list(proof.names), time_s=round(time.perf_counter() - t1, 3),
-                                   output=str(target), bytes=size, sha256=digest)))
+                                   output=str(target), bytes=size, sha256=digest,
+                                   ink_sources=[f"{n}={s}" for n, s in proof.ink_sources.items()])))
         except Exception as e:  # noqa: BLE001
             rows.append(asdict(Row(path, page, "error", error=_error_text(path, e),
                                    time_s=round(time.perf_counter() - t1, 3))))
@@ -783,6 +785,7 @@ def _write_summary(out: Path, rows: list[Row], events: list[dict] | None = None,
             for r in rows:
                 d = asdict(r)
                 d["inks"] = ";".join(d["inks"])
+                d["ink_sources"] = ";".join(d["ink_sources"])
                 w.writerow(d)
 
     atomic_write(out / "batch.json", write_json)

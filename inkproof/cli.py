@@ -38,7 +38,7 @@ class ExitStatus(IntEnum):
 #: config file both read from here.
 PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
-    "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
+    "display": "sRGB", "inks": [], "metallic": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
     "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
     "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "bloom": 0.5,  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
 }
@@ -118,6 +118,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
                    help="share (0-1) of the light above display white spread as glare before the clamp "
                         "(default 0.5; 0 = off)")
     c.add_argument("--inks", action="append", default=S, metavar="FILE", help="extra ink library (TOML); repeatable")
+    c.add_argument("--metallic", action="append", default=S, metavar="NAME",
+                   help="proof separation NAME as metal whatever its definition says; repeatable")
     c.add_argument("--spot-names", type=_names, default=S, metavar="A,B",
                    help="names of a TIFF's spot channels when the file does not carry them")
     c.add_argument("--normal-map", default=S, metavar="FILE", help="tangent-space normal map (PNG/TIFF) for relief")
@@ -190,6 +192,14 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="render the embedded example job into a folder")
     d.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     sub.add_parser("doctor", help="print backend versions and which optional parts work here")
+    k = sub.add_parser("inks", help="list the known inks and where each came from; with a JOB, how its separations resolve")
+    k.add_argument("job", nargs="?", default=None, help="job file (as for proof)")
+    k.add_argument("--inks", action="append", default=[], metavar="FILE", help="extra ink library (TOML); repeatable")
+    k.add_argument("--metallic", action="append", default=[], metavar="NAME", help="as for proof")
+    k.add_argument("--press", default="FOGRA39", metavar="NAME|FILE|embedded|intent", help="as for proof")
+    k.add_argument("--page", type=int, default=1, help="PDF page (1-based, default 1)")
+    k.add_argument("--spot-names", type=_names, default=None, metavar="A,B", help="as for proof")
+    k.add_argument("--pdf-engine", choices=["mupdf", "gs"], default="mupdf")
     return parser
 
 
@@ -287,6 +297,8 @@ def main(argv: Sequence[str] | None = None, env: Mapping[str, str] | None = None
             return commands.demo(args.output, stdout=stdout)
         if args.command == "doctor":
             return commands.doctor(stdout=stdout)
+        if args.command == "inks":
+            return commands.inks(args.job, vars(args), stdout=stdout)
     except InkproofError as e:
         if args.traceback:
             raise

@@ -6,7 +6,7 @@ import platform
 import shutil
 import subprocess
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from importlib import metadata
 from pathlib import Path
 
@@ -152,6 +152,7 @@ class PageProof:
     eye_mm: tuple[float, float, float]
     eye_source: str
     warnings: tuple[str, ...] = ()
+    ink_sources: dict = field(default_factory=dict)  # separation → Ink.source (library, file alternate …)
 
 
 def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None,
@@ -187,23 +188,30 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
                     if warnings:
                         extra["warnings"] = warnings
                     settings = render_settings(opts)
-                    face = stream.face_size_for_inks(source.names, settings, source=source.path)
+                    library = stream.source_library(source, settings)
+                    face = stream.face_size_for_inks(source.names, settings, library, source=source.path)
                     setup = view_setup(opts, face_size=face)
                     result = stream.stream_proof(source, output, settings=settings, environment=setup.environment,
                                                  eye_mm=setup.eye_mm, eye_source=setup.eye_source,
                                                  bits=int(opts["bits"]), extra={**extra, "streamed": True},
-                                                 progress=progress)
+                                                 progress=progress, library=library)
                     # drawing the bands may warn too (after the settings were written): stderr only
                     warnings += [w for w in getattr(source, "band_warnings", ()) if w not in warnings]
                 return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
-                                 setup.eye_mm, setup.eye_source, tuple(warnings))
+                                 setup.eye_mm, setup.eye_source, tuple(warnings),
+                                 _ink_sources(result.settings))
     job, static, setup = _whole_page(job_path, opts)
     warnings = _reader_warnings(job.notes)
     if warnings:
         extra["warnings"] = warnings
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
-                     setup.eye_mm, setup.eye_source, tuple(warnings))
+                     setup.eye_mm, setup.eye_source, tuple(warnings), _ink_sources(static.provenance))
+
+
+def _ink_sources(provenance: dict) -> dict[str, str]:
+    """Separation → where its ink came from, as the proof's settings record it."""
+    return {n: i.get("source", "") for n, i in provenance.get("inks", {}).items()}
 
 
 #: Largest page (px) ``--stream auto`` proofs whole for the bloom (a spatial filter needs the whole
@@ -287,7 +295,8 @@ def render_settings(opts: dict):
     return render.RenderSettings(press=str(opts["press"]), intent=opts["intent"], display=opts["display"],
                                  clamp=opts["clamp"], view_model=opts["view_model"],
                                  precision=opts["precision"], bloom=bloom_strength(opts["bloom"]),
-                                 ink_files=tuple(str(p) for p in opts["inks"] or ()))
+                                 ink_files=tuple(str(p) for p in opts["inks"] or ()),
+                                 metallic=tuple(opts.get("metallic") or ()))
 
 
 def sweep_sheet_path(output: str | Path) -> Path:
@@ -493,3 +502,32 @@ def doctor(*, stdout) -> int:
     for k, v in rows:
         print(f"{k:<{width}}  {v}", file=stdout)
     return ExitStatus.OK
+
+
+def inks(job_path: str | None, opts: dict, *, stdout=None) -> int:
+    """``inkproof inks [--inks FILE] [JOB]``: every known ink (name, kind, source, file), or for a
+    JOB each separation and how it resolved (``inkproof.inks.InkLibrary.for_job``). A separation
+    nothing defines is the usual one-line error (exit 2)."""
+    from inkproof import render
+    from inkproof.inks import InkLibrary
+
+    stdout = stdout or sys.stdout
+    settings = render.RenderSettings(press=str(opts.get("press") or "FOGRA39"),
+                                     ink_files=tuple(str(p) for p in opts.get("inks") or ()),
+                                     metallic=tuple(opts.get("metallic") or ()))
+    library = InkLibrary.load(settings.ink_files)
+    if job_path is None:
+        rows = [(i.name, i.kind, i.source, i.origin + (f" (aliases: {', '.join(i.aliases)})" if i.aliases else ""))
+                for i in library.inks()]
+    else:
+        from inkproof.io import read_job
+        job = read_job(job_path, spot_names=opts.get("spot_names"), page=int(opts.get("page") or 1),
+                       pdf_engine=opts.get("pdf_engine") or "mupdf", dpi=36.0)
+        resolved = render.job_library(job, settings, library).resolve(job.names, source=job.source)
+        rows = [(n, i.kind, i.source, (i.note or i.origin) + ("" if i.name == n else f" (as {i.name!r})"))
+                for n, i in resolved.items()]
+    width = [max(len(r[k]) for r in rows) for k in range(3)] if rows else [0, 0, 0]
+    print(f"{'ink':<{width[0]}}  {'kind':<{width[1]}}  {'source':<{width[2]}}  from", file=stdout)
+    for r in rows:
+        print(f"{r[0]:<{width[0]}}  {r[1]:<{width[1]}}  {r[2]:<{width[2]}}  {r[3]}", file=stdout)
+    return 0

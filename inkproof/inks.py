@@ -352,6 +352,10 @@ class InkLibrary:
         cxf_files = sorted({Path(t["cxf"]) for t, _ in tables.values() if isinstance(t.get("cxf"), str)})
         return cls(inks, [*files, *cxf_files])  # CxF files count in the library's digest
 
+    def inks(self) -> list[Ink]:
+        """Every ink of the library, in the order its files define them."""
+        return list(self._inks.values())
+
     def __contains__(self, name: str) -> bool:
         return self.find(name) is not None
 

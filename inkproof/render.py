@@ -108,8 +108,11 @@ def job_library(job, settings: RenderSettings = RenderSettings(), library: InkLi
     plus the inks the job defines itself (``InkLibrary.for_job``: its alternates and display
     colours through the press profile, metallic names, ``settings.metallic``)."""
     library = library or InkLibrary.load(settings.ink_files)
-    seps = getattr(job, "separations", None) or getattr(job, "channels", ())
-    hints = {s.name: s.hint for s in seps if s.name not in PROCESS_INKS}
+    seps = getattr(job, "separations", None) or getattr(job, "channels", None)
+    if seps is not None:
+        hints = {s.name: s.hint for s in seps if s.name not in PROCESS_INKS}
+    else:  # inkproof.io.pdf.PdfPageSamples
+        hints = {n: job.hints.get(n) for n in job.names if n not in PROCESS_INKS}
     if not hints or (not settings.metallic and all(library.find(n) is not None for n in hints)):
         return library  # nothing to add (and a library made by this function is returned as it is)
     press = _press(job, settings.press) if any(h is not None for h in hints.values()) else None

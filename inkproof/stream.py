@@ -362,6 +362,14 @@ def _read_header(path: Path, spot_names, spot_polarity):
 # Per band
 
 
+def source_library(source: BandSource, settings: render.RenderSettings,
+                   library: InkLibrary | None = None) -> InkLibrary:
+    """The ink library for a band source: ``settings.ink_files`` (or ``library``) plus the inks the
+    file defines itself (``render.job_library``: alternates, display colours, metallic names)."""
+    probe = source.band_job(np.zeros((1, 1, source.n_samples), source.sample_dtype))
+    return render.job_library(probe, settings, library)
+
+
 def face_size_for_inks(names: Sequence[str], settings: render.RenderSettings,
                        library: InkLibrary | None = None, *, source: str | Path | None = None) -> int:
     """``render.face_size_for`` from the least roughness of the metallic inks in ``names`` (the
@@ -581,8 +589,7 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     from inkproof.errors import WriteError
     from inkproof.output import FORMATS, atomic_write, image_output
 
-    probe = source.band_job(np.zeros((1, 1, source.n_samples), source.sample_dtype))
-    library = render.job_library(probe, settings, library)  # + the inks the file defines itself
+    library = source_library(source, settings, library)
     library.resolve(source.names, source=source.path)  # unknown inks fail before any output
     settings = replace(settings, bloom=0.0)  # bloom spreads light across the picture: whole pages only
     face = face_size_for_inks(source.names, settings, library)
@@ -594,6 +601,7 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     n_bands = math.ceil(h / rows)
     icc_data = display_profile(settings.display).data
     # Provenance is the page's: prepare on one pixel of the job gives the same record as on the page.
+    probe = source.band_job(np.zeros((1, 1, source.n_samples), source.sample_dtype))
     provenance = render.prepare(probe, settings, library=library).provenance
     recorded = dict(provenance)
     recorded.update({"environment": env.source, "cube_face_px": env.face_size, "eye_mm": list(eye),

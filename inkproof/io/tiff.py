@@ -689,8 +689,10 @@ def select_spots(extras: Sequence["_Extra"], *, spot_names, spot_polarity: str, 
             raise InputError(f"{len(spots)} spot channel(s) but --spot-names gives {len(spot_names)}", path)
         spots = [_Extra(s.index, s.extrasample, n.strip(), s.display) for s, n in zip(spots, spot_names)]
     elif spot_names:
-        notes.append("spot channels are named in the file: --spot-names ignored" if spots
-                     else "the file has no spot channels: --spot-names ignored")
+        named = ", ".join(s.name for s in spots)  # a "warning: " note: the proof prints it (never silent)
+        notes.append(f"warning: the file names its spot channels ({named}): --spot-names "
+                     f"{','.join(spot_names)} ignored" if spots
+                     else "warning: the file has no spot channels: --spot-names ignored")
 
     if spots and not has_resources and spot_polarity == "photoshop":
         notes.append("no Photoshop resources: spot channels read with Photoshop's polarity "

@@ -83,8 +83,10 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
         jobs = read_pdf_samples(path, dpi=float(dpi or rules["check-dpi"]))  # uint8: a quarter of float32
     else:
         jobs = [read_job(path, dpi=dpi)]
-    pages = [check_page(j, rules=rules, library=library, press=press, display=display, page=i + 1, is_pdf=pdf)
-             for i, j in enumerate(jobs)]
+    from inkproof import render
+    settings = render.RenderSettings(press=press, ink_files=tuple(inks))
+    pages = [check_page(j, rules=rules, library=render.job_library(j, settings, library), press=press,
+                        display=display, page=i + 1, is_pdf=pdf) for i, j in enumerate(jobs)]
     report = build_report(path, pages, rules=rules, press=press, display=display, library=library, is_pdf=pdf)
     return PreflightResult(report, pages, library, press, display)
 

@@ -385,6 +385,8 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
         mean = _mean_coverage(s.plane) * 100 if s.plane.size else 0.0
         share = float(printed.mean()) * 100 if s.plane.size else 0.0
         inks_info.append({"name": s.name, "kind": kind, "definition": None if ink is None else ink.name,
+                          "source": None if ink is None else ink.source,
+                          **({"note": ink.note} if ink is not None and ink.note else {}),
                           "coverage_percent": round(mean, 3), "area_percent": round(share, 3)})
         findings.append(_spatial("separations", "info", f"{s.name} ({kind}): mean coverage {mean:.1f} %, "
                                  f"prints on {share:.1f} % of the page", printed, dpi, page, [s.name],

@@ -119,8 +119,9 @@ def render_html(report: dict, pages: list[PageResult], *, library, press: str, d
              f"<b>{e(report['settings']['rules']['name'])}</b> · press {e(press)} · display {e(display)} · "
              f"{job['size_mm'][0]:.1f}×{job['size_mm'][1]:.1f} mm, {job['pages']} page(s) · "
              f"inkproof {e(report['inkproof'])}</p>",
-             "<table><tr><th>ink</th><th>kind</th><th>mean coverage</th></tr>"
-             + "".join(f"<tr><td>{e(i['name'])}</td><td>{e(i['kind'])}</td><td>{i['coverage_percent']:.1f} %</td></tr>"
+             "<table><tr><th>ink</th><th>kind</th><th>source</th><th>mean coverage</th></tr>"
+             + "".join(f"<tr><td>{e(i['name'])}</td><td>{e(i['kind'])}</td><td>{e(i.get('source') or 'unknown')}</td>"
+                       f"<td>{i['coverage_percent']:.1f} %</td></tr>"
                        for i in report["inks"]) + "</table>"]
     refs = iter(report["findings"])
     table_rows = []

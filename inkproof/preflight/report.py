@@ -27,7 +27,9 @@ def build_report(source: Path, pages: list[PageResult], *, rules, press: str, di
     for p in pages:
         for info in p.inks:
             entry = inks.setdefault(info["name"], {"name": info["name"], "kind": info["kind"],
-                                                   "definition": info["definition"], "pages": []})
+                                                   "definition": info["definition"], "source": info.get("source"),
+                                                   **({"note": info["note"]} if info.get("note") else {}),
+                                                   "pages": []})
             entry["pages"].append({"page": p.page, "coverage_percent": info["coverage_percent"],
                                    "area_percent": info["area_percent"]})
     for entry in inks.values():
@@ -61,7 +63,7 @@ def print_summary(report: dict, console, *, show_info: bool = False) -> None:
                   f"{job['size_mm'][1]:.1f} mm, rules {report['settings']['rules']['name']}, "
                   f"press {report['settings']['press']}")
     console.print("  inks: " + ", ".join(f"{i['name']} {i['coverage_percent']:.1f} %"
-                                         + ("" if i["definition"] else " (unknown)") for i in report["inks"]))
+                                         + (f" ({i['source']})" if i["definition"] else " (unknown)") for i in report["inks"]))
     rows = [f for f in report["findings"] if show_info or f["severity"] != "info"]
     if rows:
         t = Table(show_header=True, header_style="bold", box=None, pad_edge=False)

@@ -185,7 +185,8 @@ class ViewServer:
         # the page has no bloom pass yet (docs/model.md §9.1): its proofs and their Python reference
         # are made without it, so that what is saved is what is shown
         self.settings = dataclasses.replace(render_settings(opts), bloom=0.0)
-        self._library = InkLibrary.load(self.settings.ink_files)
+        from inkproof.render import job_library
+        self._library = job_library(job, self.settings, InkLibrary.load(self.settings.ink_files))  # + the job's own
         self._library.resolve(job.names, source=job.source)  # unknown inks: InkError before serving
         self._overrides: dict[str, dict] = {}
         self._off: set[str] = set()
