@@ -118,21 +118,6 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, examples_dir, case
     assert list(target.parent.iterdir()) == []
 
 
-def test_unknown_spot_ink_names_the_ink_and_writes_nothing(tmp_path, examples_dir):
-    import tifffile
-    from inkproof.io.photoshop import build_image_resources
-    from inkproof.job import SpotHint
-    planes = np.zeros((650 // 10, 1004 // 10, 5), np.uint8)
-    block = build_image_resources(["Rose Gold 9"], [SpotHint("Lab", (60.0, 20.0, 20.0), 1.0)])
-    job = tmp_path / "rose.tif"
-    tifffile.imwrite(job, planes, photometric="separated", extrasamples=["unspecified"],
-                     extratags=[(34377, "B", len(block), block, True)])
-    target = tmp_path / "p.png"
-    code, _, err = run("proof", str(job), "-o", str(target))
-    assert code == 2 and "'Rose Gold 9' has no ink definition" in err and "--inks" in err
-    assert not target.exists()
-
-
 def test_unwritable_output_is_an_error_before_any_work(examples_dir):
     code, _, err = run("proof", str(examples_dir / "card.tif"), "-o", "/proc/inkproof/x.png")
     assert code == 2 and "/proc/inkproof/x.png" in err

@@ -1104,6 +1104,9 @@ def gs_version() -> str | None:
     return f"Ghostscript {out.stdout.strip()}" if out.returncode == 0 else None
 
 
+#: Spot plates tiffsep keeps (``-dMaxSpots``; its default is 10, and the spots past it are painted in
+#: CMYK): 59 is the most Ghostscript 10.0 accepts (4 process + 59 + the composite within its 64).
+GS_MAX_SPOTS = 59
 _SEPARATION_LINE = re.compile(rb'^%%SeparationColor: "(?P<name>.*)" 100% ink = ', re.MULTILINE)
 _GS_ERROR_LINE = re.compile(rb"^\s*\*{4} (?:Error|Unrecoverable error)[^\n]*", re.MULTILINE)
 
@@ -1193,6 +1196,7 @@ class _GsRun:
         out.mkdir(mode=0o700)
         self.folder = out
         args = ["-sDEVICE=tiffsep", f"-r{float(dpi)!r}", "-dOverprint=/enable", "-dPrintSpotCMYK=true",
+                f"-dMaxSpots={GS_MAX_SPOTS}",
                 "-sCompression=lzw", "-sPageList=" + ",".join(str(p.number) for p in self.order),
                 f"-sOutputFile={out / 'p%d.tif'}", "-f", str(path.resolve())]
         try:
@@ -1204,6 +1208,9 @@ class _GsRun:
         self.listed = list(dict.fromkeys(m["name"] for m in _SEPARATION_LINE.finditer(messages)))
         self.errors = [" ".join(e.decode("latin-1").replace("*", " ").split())
                        for e in _GS_ERROR_LINE.findall(messages)]
+        if b"Max spot colorants reached" in messages:  # the spots past GS_MAX_SPOTS go to CMYK
+            self.errors.append(f"more than {GS_MAX_SPOTS} spot colorants: the rest are painted in CMYK, "
+                               "their plates are lost")
         self.returncode = run.returncode
 
     def engine_note(self) -> str:
@@ -1569,11 +1576,16 @@ def _fallback(doc: _DocInfo) -> _DocInfo:
     for info in doc.pages:
         lost = info.colorants.lost if info.colorants is not None else {}
         if lost:
-            why = "; ".join(f"spot {n!r} is {r}" for n, r in lost.items())
+            by_reason: dict[str, list[str]] = {}
+            for n, r in lost.items():
+                by_reason.setdefault(r, []).append(repr(n))
+            why = "; ".join((f"spot {names[0]} is" if len(names) == 1 else
+                             f"spots {', '.join(names[:5])}{f' … ({len(names)} in all)' if len(names) > 5 else ''} are")
+                            + f" {r}" for r, names in by_reason.items())
             if have_gs:
                 info = replace(info, engine_note=f"{_FALLBACK_PREFIX}{why}")
             else:
-                inks = ", ".join(repr(n) for n in lost)
+                inks = ", ".join(repr(n) for n in list(lost)[:5]) + (" …" if len(lost) > 5 else "")
                 info = replace(info, engine_note=f"{WARNING_PREFIX}MuPDF loses the plate of {inks} ({why}): "
                                                  f"the ink is proofed as CMYK; {_INSTALL_GS} to draw the page "
                                                  "with Ghostscript")
