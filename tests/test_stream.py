@@ -320,12 +320,11 @@ class TestStreamProofPdf:
         assert r.names == PROCESS_INKS + ("Silver",)
         assert np.array_equal(pixels(tmp_path / "s.png"), pixels(tmp_path / "whole.png"))
 
-    def test_unknown_spot_in_the_box_fails_before_writing_anything(self, tmp_path, gold_pdf):
-        out = tmp_path / "out"
-        out.mkdir()
-        with pytest.raises(InkError, match="Slug Only"):
-            stream.stream_proof(gold_pdf, out / "p.png", environment=_env, dpi=36.0, box="media")
-        assert list(out.iterdir()) == []
+    def test_spot_the_library_lacks_is_proofed_from_its_alternate(self, tmp_path, gold_pdf):
+        """'Slug Only' is in no ink library: its DeviceCMYK alternate defines it (issue 13; an ink
+        with neither is the error, tests/test_job_inks.py)."""
+        r = stream.stream_proof(gold_pdf, tmp_path / "p.png", environment=_env, dpi=36.0, box="media")
+        assert r.settings["inks"]["Slug Only"]["source"] == "file alternate"
 
 
 class TestCommandLine:

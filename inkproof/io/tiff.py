@@ -690,8 +690,8 @@ def select_spots(extras: Sequence["_Extra"], *, spot_names, spot_polarity: str, 
         spots = [_Extra(s.index, s.extrasample, n.strip(), s.display) for s, n in zip(spots, spot_names)]
     elif spot_names:
         named = ", ".join(s.name for s in spots)  # a "warning: " note: the proof prints it (never silent)
-        notes.append(f"warning: the file names its spot channels ({named}): --spot-names "
-                     f"{','.join(spot_names)} ignored" if spots
+        notes.append(f"warning: the file names its spot channels ({named}): --spot-names ignored "
+                     f"({','.join(spot_names)})" if spots
                      else "warning: the file has no spot channels: --spot-names ignored")
 
     if spots and not has_resources and spot_polarity == "photoshop":
