@@ -34,7 +34,8 @@ needs_gs = pytest.mark.skipif(shutil.which("gs") is None, reason="Ghostscript (a
 FOGRA39 = Path(__file__).resolve().parent.parent / "profiles" / "press" / "FOGRA39.icc"
 #: ΔE00 between an alternate as the proof shows it and Ghostscript's composite render of the same
 #: patch through FOGRA39 (relative colorimetric both ways), read back through FOGRA39: the press
-#: profile's Lab → CMYK → Lab round trip and 8-bit CMYK (measured: 0.0–0.9 for these patches).
+#: profile's Lab → CMYK → Lab round trip and 8-bit CMYK (measured at 36 dpi, Ghostscript 10.00:
+#: Lab 0.78, DeviceCMYK 0.05, DeviceRGB 1.05, ICCBased sRGB 1.26, the CMYK ink's 50 % tint 0.12).
 GS_DE00_TOL = 1.5
 
 
