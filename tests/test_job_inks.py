@@ -374,3 +374,18 @@ class TestEngineFallback:
         job = read_pdf(b.write(tmp_path / "many.pdf"), dpi=18, box="media")[0]
         assert any("drawn by Ghostscript" in n and "33 colorants" in n for n in job.notes)
         assert sum(1 for s in job.spots if s.coverage.max() > 0) == 33
+
+
+def test_third_party_devicen_with_lab_alternates_proofs_and_preflights_without_an_ink_file(tmp_path):
+    """The veraPDF file of the issue (Red, Green, Blue, each with a Lab alternate; tests/data/pdf)
+    was refused ("separation 'Red' has no ink definition"); its alternates now define the inks."""
+    vera = Path(__file__).resolve().parent / "data" / "pdf" / "pdfa-spots-rgb-fogra39-intent.pdf"
+    job = read_pdf(vera, dpi=18)[0]
+    static = render.prepare(job, render.RenderSettings(press="intent"))
+    assert {n: static.provenance["inks"][n]["source"] for n in ("Red", "Green", "Blue")} == \
+        dict.fromkeys(("Red", "Green", "Blue"), "file alternate")
+    report = tmp_path / "r.json"
+    run("preflight", str(vera), "--format", "json", "-o", str(report), "--dpi", "36")
+    doc = json.loads(report.read_text())
+    assert not [f for f in doc["findings"] if f["id"] == "unknown-spot"]
+    assert {i["name"]: i["source"] for i in doc["inks"]}["Green"] == "file alternate"
