@@ -507,10 +507,10 @@ ALTERNATE_TINT_LEVELS = tuple(i / 10 for i in range(0, 11))
 #: spot, axial 2 and radial 3 keep it; tests/test_alternates.py). A page with one is drawn by
 #: Ghostscript, whose tiffsep keeps every spot.
 MUPDF_LOSES_SHADING_TYPES = frozenset({1, 4, 5, 6, 7})
-#: MuPDF draws at most this many colorants in one colour space (``FZ_MAX_COLORS``) and keeps at
-#: most ``FZ_MAX_SEPARATIONS`` (64) plates; a page past either is drawn by Ghostscript.
+#: MuPDF draws at most this many colorants in one colour space (``FZ_MAX_COLORS``; past it: "too
+#: many components", a warning); a page with a space of 33 to ``GS_MAX_SPOTS`` colorants is drawn by
+#: Ghostscript, which keeps them (a space of more is refused by Ghostscript too: MuPDF draws it, warned).
 MUPDF_MAX_COLORANTS = 32
-MUPDF_MAX_SEPARATIONS = 64
 #: Bound on the objects visited when reading one page's colour spaces (a resource graph can be
 #: made arbitrarily large or deep); what lies beyond is not read, with a note.
 _COLORANT_VISITS = 20000
@@ -599,8 +599,8 @@ def page_colorants(mupdf, page_obj) -> PageColorants:
     DeviceN with its NChannel colorants, Indexed and Pattern bases), shadings, patterns, form and
     image XObjects, soft masks — each object once, at most ``_COLORANT_VISITS`` of them. A spot in a
     shading of a ``MUPDF_LOSES_SHADING_TYPES`` type, or in a space of more than
-    ``MUPDF_MAX_COLORANTS`` colorants, or on a page of more than ``MUPDF_MAX_SEPARATIONS`` spots, is
-    ``lost`` to MuPDF. Damaged objects are skipped (a note), never an error: the page is still drawn.
+    ``MUPDF_MAX_COLORANTS`` colorants (up to ``GS_MAX_SPOTS``, which Ghostscript keeps), is ``lost``
+    to MuPDF. Damaged objects are skipped (a note), never an error: the page is still drawn.
     """
     name = mupdf.pdf_new_name
     alternates: dict[str, SpotHint] = {}
@@ -656,13 +656,14 @@ def page_colorants(mupdf, page_obj) -> PageColorants:
                 continue
             if shading_type in MUPDF_LOSES_SHADING_TYPES:
                 lost.setdefault(n, f"used in a type {shading_type} shading, which MuPDF paints in CMYK")
-            if len(names) > MUPDF_MAX_COLORANTS:
+            if MUPDF_MAX_COLORANTS < len(names) <= GS_MAX_SPOTS:  # more: neither draws it (MuPDF warns)
                 lost.setdefault(n, f"in a colour space of {len(names)} colorants (MuPDF draws at most "
                                    f"{MUPDF_MAX_COLORANTS})")
             if n not in alternates:
                 try:
                     alternates[n] = _evaluate_alternate(mupdf, arr, i, len(names), mupdf.pdf_array_get(arr, 2))
-                except _mupdf_errors() as e:
+                except Exception as e:  # noqa: BLE001 — MuPDF's errors, and its bindings' (a TypeError
+                    # building FzErrorSyntax on a damaged function): the colour is unknown, the page is drawn
                     notes.append(f"the alternate colour of spot {n!r} is unreadable ({_mupdf_message(e)})")
 
     def shading(obj):
@@ -705,15 +706,11 @@ def page_colorants(mupdf, page_obj) -> PageColorants:
 
     try:
         resources(mupdf.pdf_dict_get_inheritable(page_obj, name("Resources")))
-    except _mupdf_errors() as e:
+    except Exception as e:  # noqa: BLE001 — as above: what is unreadable here is drawn (or refused) later
         notes.append(f"the page's colour spaces are partly unreadable ({_mupdf_message(e)})")
     if budget[0] <= 0:
         notes.append(f"the page's resources reach more than {_COLORANT_VISITS} objects: the rest was not "
                      "searched for spot colours")
-    if len(alternates) > MUPDF_MAX_SEPARATIONS:
-        for n in alternates:
-            lost.setdefault(n, f"one of {len(alternates)} spots on the page (MuPDF keeps at most "
-                               f"{MUPDF_MAX_SEPARATIONS})")
     return PageColorants(alternates, lost, tuple(notes))
 
 
