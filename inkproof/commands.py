@@ -130,6 +130,8 @@ def proof(job_path: str, output: str, opts: dict, *, stdout, stderr=None,
                           progress=lambda band, bands: bar.update(task, completed=band, total=bands))
     for warning in done.warnings:  # never a silent blank: the page may be missing objects
         print(f"inkproof: warning: {job_path}: {warning}", file=stderr or sys.stderr)
+    for note in done.ink_notes:  # an ink proofed as metal from its name, a technical separation …
+        print(f"inkproof: note: {job_path}: {note}", file=stderr or sys.stderr)
     h, w = done.shape
     bands = "" if done.bands is None else f" in {done.bands} band{'' if done.bands == 1 else 's'}"
     print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
@@ -153,6 +155,7 @@ class PageProof:
     eye_source: str
     warnings: tuple[str, ...] = ()
     ink_sources: dict = field(default_factory=dict)  # separation → Ink.source (library, file alternate …)
+    ink_notes: tuple[str, ...] = ()  # what the proof says about its inks (Ink.note)
 
 
 def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None,
@@ -199,19 +202,20 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
                     warnings += [w for w in getattr(source, "band_warnings", ()) if w not in warnings]
                 return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
                                  setup.eye_mm, setup.eye_source, tuple(warnings),
-                                 _ink_sources(result.settings))
+                                 *_ink_sources(result.settings))
     job, static, setup = _whole_page(job_path, opts)
     warnings = _reader_warnings(job.notes)
     if warnings:
         extra["warnings"] = warnings
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
-                     setup.eye_mm, setup.eye_source, tuple(warnings), _ink_sources(static.provenance))
+                     setup.eye_mm, setup.eye_source, tuple(warnings), *_ink_sources(static.provenance))
 
 
-def _ink_sources(provenance: dict) -> dict[str, str]:
-    """Separation → where its ink came from, as the proof's settings record it."""
-    return {n: i.get("source", "") for n, i in provenance.get("inks", {}).items()}
+def _ink_sources(provenance: dict) -> tuple[dict[str, str], tuple[str, ...]]:
+    """(separation → where its ink came from, the inks' notes), as the proof's settings record them."""
+    inks = provenance.get("inks", {})
+    return {n: i.get("source", "") for n, i in inks.items()}, tuple(i["note"] for i in inks.values() if i.get("note"))
 
 
 #: Largest page (px) ``--stream auto`` proofs whole for the bloom (a spatial filter needs the whole

@@ -170,6 +170,8 @@ class TestPantone:
         metal = inks["PANTONE 872 C"]
         assert metal["kind"] == "metallic" and metal["source"] == "file alternate"
         assert "proofed as metal (gold model, from its name)" in metal["note"] and "matte" in metal["note"]
+        notes = [l for l in err.splitlines() if l.startswith("inkproof: note: ")]
+        assert len(notes) == 1 and "'PANTONE 872 C' is proofed as metal" in notes[0]  # and said on stderr
 
     def test_library_definition_wins_over_the_alternate(self, pantone_pdf, tmp_path):
         ink_file = tmp_path / "mine.toml"
