@@ -355,7 +355,7 @@ class PdfBandSource(_RawBands):
         self.shape, self.dpi, self.notes = p.shape, p.dpi, p.notes
         self.icc_profile, self.icc_description = p.icc_profile, p.icc_description
         self.scratch = p.scratch  # Ghostscript's temporary plates (deleted by close), None for MuPDF
-        self.channels = tuple(BandChannel(n, i, False) for i, n in enumerate(p.names))
+        self.channels = tuple(BandChannel(n, i, False, p.hints.get(n)) for i, n in enumerate(p.names))
         self.maxval = 255.0
 
     @property
@@ -448,6 +448,14 @@ def _read_header(path: Path, spot_names, spot_polarity):
 
 # --------------------------------------------------------------------------------------------
 # Per band
+
+
+def source_library(source: BandSource, settings: render.RenderSettings,
+                   library: InkLibrary | None = None) -> InkLibrary:
+    """The ink library for a band source: ``settings.ink_files`` (or ``library``) plus the inks the
+    file defines itself (``render.job_library``: alternates, display colours, metallic names)."""
+    probe = source.band_job(np.zeros((1, 1, source.n_samples), source.sample_dtype))
+    return render.job_library(probe, settings, library)
 
 
 def face_size_for_inks(names: Sequence[str], settings: render.RenderSettings,
@@ -672,7 +680,7 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     from inkproof.errors import WriteError
     from inkproof.output import FORMATS, atomic_write, image_output
 
-    library = library or InkLibrary.load(settings.ink_files)
+    library = source_library(source, settings, library)
     library.resolve(source.names, source=source.path)  # unknown inks fail before any output
     settings = replace(settings, bloom=0.0)  # bloom spreads light across the picture: whole pages only
     face = face_size_for_inks(source.names, settings, library)

@@ -120,13 +120,17 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
             select_pages(path, pages)  # one page: --pages 2 is an error
         numbers = [1]
         read = lambda n: read_job(path, dpi=dpi, spot_names=spot_names, press=press)
+    from inkproof import render
+    settings = render.RenderSettings(press=press, ink_files=tuple(inks))
     results, sections, n_findings = [], [] if html else None, 0
     for number in numbers:
         job = read(number)
-        page = check_page(job, rules=rules, library=library, press=press, display=display, page=number, is_pdf=pdf)
+        page_library = render.job_library(job, settings, library)  # the job's own inks too (alternates)
+        page = check_page(job, rules=rules, library=page_library, press=press, display=display, page=number,
+                          is_pdf=pdf)
         if html:
             from inkproof.preflight.html import page_section
-            sections.append(page_section(page, n_findings, library=library, press=press, display=display))
+            sections.append(page_section(page, n_findings, library=page_library, press=press, display=display))
         n_findings += len(page.findings)
         results.append(_dropped(page))
         del job, page  # before the next page is read
