@@ -40,7 +40,7 @@ PROOF_DEFAULTS = {
     "webcam": None, "env": None, "eye": None, "clamp": "hue", "press": "FOGRA39", "intent": "absolute",
     "display": "sRGB", "inks": [], "spot_names": None, "view_model": "per-pixel", "normal_map": None,
     "bits": 8, "cube_size": "auto", "sweep": None, "dpi": None, "pdf_engine": "mupdf", "page": 1, "box": "trim", "stream": "auto",
-    "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "bloom": 0.5,  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
+    "gs_timeout": 300.0, "pdf_memory": 2048.0, "precision": "link", "marks": True, "bloom": 0.5,  # = color.bloom.BLOOM_DEFAULT (not imported: keeps start-up light; a test pins it)
 }
 
 
@@ -137,6 +137,8 @@ def _add_render_options(p: argparse.ArgumentParser) -> None:
     o.add_argument("--stream", choices=["auto", "always", "never"], default=S,
                    help="proof band by band in bounded memory: auto (default: every CMYK TIFF and PDF page; "
                         "relief and plate sets whole), always (refuse a job that cannot be banded), never")
+    o.add_argument("--no-marks", dest="marks", action="store_false", default=S,
+                   help="do not draw die lines (cutting, creasing, perforating) over the proof (docs/separations.md)")
     o.add_argument("--sweep", type=_sweep_count, default=S, metavar="N",
                    help="N views as the head moves left to right: -o .png (animated), .gif or .mp4, "
                         "plus a contact sheet NAME-sheet.png")

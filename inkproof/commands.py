@@ -287,7 +287,7 @@ def render_settings(opts: dict):
     return render.RenderSettings(press=str(opts["press"]), intent=opts["intent"], display=opts["display"],
                                  clamp=opts["clamp"], view_model=opts["view_model"],
                                  precision=opts["precision"], bloom=bloom_strength(opts["bloom"]),
-                                 ink_files=tuple(str(p) for p in opts["inks"] or ()))
+                                 marks=bool(opts.get("marks", True)), ink_files=tuple(str(p) for p in opts["inks"] or ()))
 
 
 def sweep_sheet_path(output: str | Path) -> Path:

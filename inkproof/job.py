@@ -3,6 +3,11 @@
 A job is a stack of named separations, each a float32 coverage plane in [0, 1] (1 = solid ink),
 in print order, plus the resolution and where it came from. Process inks are named ``Cyan``,
 ``Magenta``, ``Yellow``, ``Black``; spot inks keep their name from the file.
+
+Planes that are not printed as ink — die lines, crease and perforation lines, dimensions and
+annotation (``technical``), white, varnish, foil, emboss and primer (``finishes``) — are not
+separations: the readers put them in ``Job.technical`` and ``Job.finishes`` with their class
+(``inkproof.separations``), before any ink is resolved.
 """
 
 from __future__ import annotations
@@ -54,14 +59,23 @@ class Job:
     icc_profile: bytes | None = None
     icc_description: str | None = None
     notes: tuple[str, ...] = field(default=())
+    #: technical planes (``inkproof.separations.TechnicalPlane``, kind ``technical``): not inked
+    technical: tuple = field(default=())
+    #: finishing planes (kind ``finishing``: white, varnish, foil, emboss, primer): not inked yet (#14)
+    finishes: tuple = field(default=())
 
     def __post_init__(self):
-        shapes = {s.coverage.shape for s in self.separations}
+        shapes = {s.coverage.shape for s in self.separations + self.technical + self.finishes}
         if len(shapes) > 1:
             raise ValueError(f"separations differ in size: {sorted(shapes)}")
         for s in self.separations:
             if s.coverage.dtype != np.float32 or s.coverage.ndim != 2:
                 raise ValueError(f"separation {s.name!r} must be a 2-D float32 plane")
+
+    @property
+    def not_inked(self) -> tuple:
+        """``technical`` then ``finishes``: every plane of the file that the proof does not ink."""
+        return self.technical + self.finishes
 
     @property
     def names(self) -> tuple[str, ...]:

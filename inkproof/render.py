@@ -45,6 +45,9 @@ class RenderSettings:
     #: clut.device_link, ΔE00 ≤ 0.18 to the exact chain) or "exact" (the float chain per pixel).
     #: The whole-page path always evaluates the exact chain.
     precision: Literal["link", "exact"] = "link"
+    #: Draw the job's cutting, creasing and perforating planes as thin lines over the proof
+    #: (``inkproof.marks``; ``--no-marks`` turns it off). Never inked either way.
+    marks: bool = True
 
 
 @dataclass(frozen=True)
@@ -142,6 +145,9 @@ def prepare(job: Job, settings: RenderSettings = RenderSettings(), *, library: I
         "precision": "exact",  # this whole-page chain; a banded proof records its settings.precision
         "dpi": list(job.dpi),
     }
+    if job.not_inked:  # technical and finishing planes: listed, never inked (inkproof.separations)
+        provenance["not_inked"] = [t.describe() for t in job.not_inked]
+        provenance["marks"] = "drawn" if settings.marks else "off (--no-marks)"
     return StaticLayers(job, settings, lab, rgb, gloss, positions, normals, provenance, packed)
 
 
@@ -181,4 +187,8 @@ def finish(static: StaticLayers, rgb_linear: np.ndarray) -> np.ndarray:
         rgb_linear = bloom(rgb_linear, strength=s.bloom, display=s.display,
                            pixel_mm=(MM_PER_INCH / static.job.dpi[0], MM_PER_INCH / static.job.dpi[1]))
     clamped = clamp_highlights(rgb_linear, method=s.clamp, display=s.display)
-    return icc.transfer_encode(clamped, static.settings.display)
+    encoded = icc.transfer_encode(clamped, static.settings.display)
+    if s.marks and static.job.technical:
+        from inkproof.marks import draw_marks
+        encoded = draw_marks(encoded, static.job.technical, dpi=static.job.dpi)
+    return encoded

@@ -60,6 +60,7 @@ from inkproof.errors import InputError
 from inkproof.inks import InkLibrary
 from inkproof.io import tiff as tiffio
 from inkproof.job import PROCESS_INKS, Job, Separation, SpotHint
+from inkproof.separations import INK, TechnicalPlane, classify_name, not_inked_note
 
 __all__ = ["BAND_PX", "BandChannel", "BandSource", "PdfBandSource", "TiffBandSource",
            "StreamResult", "face_size_for_inks", "open_band_source", "proof_band", "stream_proof"]
@@ -131,8 +132,20 @@ class BandSource(Protocol):
     def close(self) -> None: ...
 
 
+def _split_channels(channels) -> tuple[tuple[BandChannel, ...], tuple]:
+    """(ink channels, ((channel, class), …) of the technical and finishing ones: ``inkproof.separations``)."""
+    inks, others = [], []
+    for c in channels:
+        cls = INK if c.is_process else classify_name(c.name)
+        (inks.append(c) if cls.inked else others.append((c, cls)))
+    return tuple(inks), tuple(others)
+
+
 class _RawBands:
-    """The part of a band source that only needs its channels: names, coverage, spot mask."""
+    """The part of a band source that only needs its channels: names, coverage, spot mask.
+    ``not_inked``: the technical and finishing channels with their class, read but never inked."""
+
+    not_inked: tuple = ()
 
     path: Path
     dpi: tuple[float, float]
@@ -190,8 +203,10 @@ class TiffBandSource(_RawBands):
                  spot_polarity: tiffio.SpotPolarity = "photoshop"):
         self.path = Path(path)
         header = _read_header(self.path, spot_names, spot_polarity)
-        (self.shape, self.dpi, self.channels, self.icc_profile, self.icc_description, self.notes,
+        (self.shape, self.dpi, channels, self.icc_profile, self.icc_description, notes,
          self.maxval, self._layout) = header
+        self.channels, self.not_inked = _split_channels(channels)
+        self.notes = notes + tuple(not_inked_note(c.name, cls) for c, cls in self.not_inked)
 
     @property
     def n_samples(self) -> int:
@@ -267,6 +282,7 @@ class PdfBandSource(_RawBands):
         self.icc_profile, self.icc_description = p.icc_profile, p.icc_description
         self.scratch = p.scratch  # Ghostscript's temporary plates (deleted by close), None for MuPDF
         self.channels = tuple(BandChannel(n, i, False) for i, n in enumerate(p.names))
+        self.not_inked = tuple((BandChannel(n, i, False), cls) for n, cls, i in p.not_inked)
         self.maxval = 255.0
 
     @property
@@ -599,6 +615,10 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     recorded.update({"environment": env.source, "cube_face_px": env.face_size, "eye_mm": list(eye),
                      "eye_source": eye_source, "bits": bits,
                      "precision": settings.precision if fused else "exact"})
+    if source.not_inked:
+        recorded["not_inked"] = [TechnicalPlane(c.name, np.zeros((1, 1), np.float32), cls).describe()
+                                 for c, cls in source.not_inked]
+        recorded["marks"] = "drawn" if settings.marks else "off (--no-marks)"
     recorded.update(extra or {})
     spec = _spec(oiio, w, h, bits, icc_data, recorded, FORMATS[path.suffix.lower()], source.dpi)
     metal = [0]
@@ -607,6 +627,8 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
         with image_output(oiio, tmp, spec, path) as out:
             for b, (r0, raw) in enumerate(source.bands(rows)):
                 codes, _ = proof_band(source, r0, raw, ctx, fused=fused)
+                if settings.marks and source.not_inked:
+                    codes = _draw_band_marks(source, raw, codes, r0, bits)
                 metal[0] += _metal_count(source, raw, library)
                 if not out.write_scanlines(r0, r0 + raw.shape[0], 0, np.ascontiguousarray(codes)):
                     raise WriteError(f"cannot write rows {r0}–{r0 + raw.shape[0]} ({out.geterror()})", path)
@@ -615,6 +637,16 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
 
     atomic_write(path, write)
     return StreamResult(path, (h, w), source.names, recorded, metal[0] / float(max(h * w, 1)), n_bands)
+
+
+def _draw_band_marks(source: BandSource, raw: np.ndarray, codes: np.ndarray, r0: int, bits: int) -> np.ndarray:
+    """The band's proof codes with its die lines drawn over them (``inkproof.marks``, as the
+    whole-page ``render.finish`` draws them; the dash pattern is fixed to the page rows)."""
+    from inkproof.marks import draw_marks
+
+    planes = [TechnicalPlane(c.name, tiffio._coverage(raw[..., c.sample], source.maxval, inverted=c.inverted), cls)
+              for c, cls in source.not_inked if cls.drawn]
+    return draw_marks(codes, planes, dpi=source.dpi, row0=r0, full_scale=float((1 << bits) - 1))
 
 
 def _metal_count(source: BandSource, raw: np.ndarray, library: InkLibrary) -> int:

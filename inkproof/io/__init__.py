@@ -46,6 +46,19 @@ def _sniff(path: Path) -> bytes:
         raise InputError(f"cannot read ({e.strerror})", path) from None
 
 
+def _not_inked_split(reader):
+    """Every job ``read_job`` returns has its technical and finishing separations taken out of the
+    inks (``inkproof.separations.split_job``; a PDF's already are, by ``read_pdf``)."""
+    from functools import wraps
+
+    @wraps(reader)
+    def read(*args, **kwargs) -> Job:
+        from inkproof.separations import split_job
+        return split_job(reader(*args, **kwargs))
+    return read
+
+
+@_not_inked_split
 def read_job(path: str | Path, *, spot_names: Sequence[str] | None = None,
              spot_polarity: SpotPolarity = "photoshop", page: int = 1, dpi: float | None = None,
              pdf_engine: Engine = "mupdf", box: Box = "trim", timeout: float | None = None,

@@ -8,7 +8,9 @@ requests read from stdin, one JSON object per line, each with one JSON line on s
 
 * ``{"op": "page", "page": N, "ctm": [a, b, c, d, e, f], "window": [x0, y0, x1, y1]}`` — load page N
   (1-based), set every separation it lists to ``FZ_SEPARATION_SPOT``, record its display list →
-  ``{"inks": [hex of each ink name's bytes], "warnings": [...]}``.
+  ``{"inks": [hex of each ink name's bytes], "warnings": [...]}``. An optional ``"layers": [[L, on],
+  ...]`` first shows (on = true) or hides optional-content group L (its index in ``/OCProperties
+  /OCGs``, MuPDF's layer number: ``pdf_enable_layer``) for this and later pages.
 * ``{"op": "rows", "r0": R0, "r1": R1, "strip": S}`` — draw window rows R0…R1 of the current page in
   strips of S rows → ``{"bytes": N, "n": planes, "warnings": [...]}`` then N bytes: (R1 − R0) × W × n
   subtractive uint8 samples (0 = no ink), row-major.
@@ -98,6 +100,18 @@ class _Page:
         return n, buf
 
 
+def _enable_layers(mupdf, doc, layers) -> None:
+    """Show or hide optional-content groups (``[[layer, on], ...]``) before a page is recorded."""
+    if not layers:
+        return
+    pdf = mupdf.pdf_specifics(doc)
+    count = mupdf.pdf_count_layers(pdf)
+    for layer, on in layers:
+        if not 0 <= int(layer) < count:
+            raise ValueError(f"layer {layer} does not exist (the PDF has {count})")
+        mupdf.pdf_enable_layer(pdf, int(layer), 1 if on else 0)
+
+
 def _xref(sizes: list[tuple[int, int, int]], width: int, height: int) -> int:
     """The xref of the page's one image of this pixel size (0 when none or several have it):
     ``get_image_info`` finds an xref only by hashing every decoded image, which it is not asked to."""
@@ -126,6 +140,7 @@ def main(argv: list[str]) -> int:
             op = req["op"]
             if op == "page":
                 page = None
+                _enable_layers(mupdf, doc, req.get("layers", ()))
                 page = _Page(mupdf, doc, int(req["page"]), req["ctm"], req["window"])
                 _send(out, {"inks": [n.hex() for n in page.names], "warnings": _warnings(tools)})
             elif op == "rows":

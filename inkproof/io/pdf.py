@@ -68,7 +68,7 @@ import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 from urllib.parse import unquote_to_bytes
@@ -77,6 +77,7 @@ import numpy as np
 
 from inkproof.errors import DeviceError, InputError
 from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job, Separation
+from inkproof.separations import classify_name, not_inked_note, split_planes
 
 __all__ = [
     "DEFAULT_DPI",
@@ -324,6 +325,8 @@ class _DocInfo:
     icc_profile: bytes | None
     icc_description: str | None
     notes: tuple[str, ...]
+    #: ISO 19593-1 processing-step groups (``inkproof.io.procsteps``): hidden in the ink proof
+    steps: tuple = ()
 
 
 def _rect(r) -> _Rect:
@@ -471,6 +474,8 @@ def _read_structure(path: Path, pages, box: Box) -> _DocInfo:
                 except InputError as e:
                     raise InputError(str(e), path) from None
             icc, description = _output_intent(mupdf, pdf, path, notes)
+            from inkproof.io.procsteps import read_steps
+            steps = read_steps(mupdf, pdf)
         except InputError:
             raise
         except _mupdf_errors() as e:
@@ -479,7 +484,7 @@ def _read_structure(path: Path, pages, box: Box) -> _DocInfo:
             notes.append(f"{WARNING_PREFIX}the PDF is damaged (its cross-reference table was rebuilt by "
                          "MuPDF): objects may be missing")
     notes.extend(_warning_notes(warnings))
-    return _DocInfo(n_pages, tuple(infos), icc, description, tuple(notes))
+    return _DocInfo(n_pages, tuple(infos), icc, description, tuple(notes), steps)
 
 
 def pdf_page_count(path: str | Path) -> int:
@@ -557,11 +562,18 @@ class PdfPageSamples:
     icc_profile: bytes | None = None
     icc_description: str | None = None
     notes: tuple[str, ...] = ()
+    #: technical and finishing planes as ``Job.technical`` / ``Job.finishes``, their uint8 samples
+    technical: tuple = ()
+    finishes: tuple = ()
 
     @property
     def shape(self) -> tuple[int, int]:
         """(height, width) in pixels."""
         return self.samples[0].shape
+
+    @property
+    def not_inked(self) -> tuple:
+        return self.technical + self.finishes
 
     @property
     def size_mm(self) -> tuple[float, float]:
@@ -570,28 +582,38 @@ class PdfPageSamples:
         return (w * MM_PER_INCH / self.dpi[0], h * MM_PER_INCH / self.dpi[1])
 
     def job(self) -> Job:
+        def floats(planes):
+            return tuple(replace(t, coverage=_coverage_u8(t.coverage)) for t in planes)
         return Job(tuple(Separation(n, _coverage_u8(v)) for n, v in zip(self.names, self.samples)), self.dpi,
-                   self.source, self.icc_profile, self.icc_description, self.notes)
+                   self.source, self.icc_profile, self.icc_description, self.notes, floats(self.technical),
+                   floats(self.finishes))
 
 
 def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo, dpi: float,
-            path: Path, engine_note: str, notes: list[str], box: Box) -> Job | PdfPageSamples:
+            path: Path, engine_note: str, notes: list[str], box: Box, steps=()) -> Job | PdfPageSamples:
     """Plates → Job (float32 planes) or PdfPageSamples (uint8 planes): process inks first (all
-    four, always), then the painted spots."""
+    four, always), then the painted spots; technical and finishing plates (``inkproof.separations``)
+    and the ISO 19593 ``steps`` (``TechnicalPlane``\ s of the same dtype) go to ``technical`` and
+    ``finishes``."""
+    shape, dtype = next(iter((c.shape, c.dtype) for _, c in planes))
+    planes, not_inked = split_planes(planes)  # technical and finishing plates are no inks (separations.py)
+    not_inked = [t for t in not_inked if t.coverage.any()] + list(steps)
     process = {n: c for n, c in planes if n in PROCESS_INKS}
     spots = [(n, c) for n, c in planes if n not in PROCESS_INKS]
-    shape, dtype = next(iter((c.shape, c.dtype) for _, c in planes))
     plates = [(n, process.get(n, np.zeros(shape, dtype))) for n in PROCESS_INKS]
     painted, unpainted = [], []
     for name, coverage in spots:
         (painted if coverage.any() else unpainted).append((name, coverage))
     plates += painted
     page_notes = _page_notes(page, doc, box, engine_note, notes, [n for n, _ in painted], [n for n, _ in unpainted])
+    page_notes += tuple(not_inked_note(t.name, t.cls) for t in not_inked)
+    technical = tuple(t for t in not_inked if t.cls.kind == "technical")
+    finishes = tuple(t for t in not_inked if t.cls.kind == "finishing")
     if dtype == np.uint8:
         return PdfPageSamples(tuple(n for n, _ in plates), tuple(c for _, c in plates), (dpi, dpi), path,
-                              doc.icc_profile, doc.icc_description, page_notes)
+                              doc.icc_profile, doc.icc_description, page_notes, technical, finishes)
     return Job(tuple(Separation(n, c) for n, c in plates), (dpi, dpi), path, doc.icc_profile, doc.icc_description,
-               page_notes)
+               page_notes, technical, finishes)
 
 
 def _coverage_u8(samples: np.ndarray) -> np.ndarray:
@@ -777,7 +799,7 @@ class _MupdfRaster:
     """
 
     def __init__(self, worker: _MupdfWorker, info: _PageInfo, dpi: float, path: Path, notes: list[str], *,
-                 streamed: bool = False):
+                 streamed: bool = False, layers: Sequence[tuple[int, bool]] = ()):
         self._worker = worker
         self.number = info.number
         self.strip_rows = MUPDF_STRIP_ROWS
@@ -789,7 +811,10 @@ class _MupdfRaster:
         self._path = path
         ctm = [scale, 0.0, 0.0, scale, -info.media.x0 * scale, -info.media.y0 * scale]
         worker.start_page(info.number)
-        reply, _ = worker.request({"op": "page", "page": info.number, "ctm": ctm, "window": list(self.window)})
+        request = {"op": "page", "page": info.number, "ctm": ctm, "window": list(self.window)}
+        if layers:  # optional-content groups shown or hidden (ISO 19593 steps: _step_layers)
+            request["layers"] = [[int(i), bool(on)] for i, on in layers]
+        reply, _ = worker.request(request)
         names = [_ink_name(bytes.fromhex(n), notes) for n in reply["inks"]]
         self.inks = PROCESS_INKS + tuple(names)
         self._warnings = list(reply["warnings"])
@@ -830,18 +855,56 @@ def _warning_notes(warnings: Sequence[str], engine: str = "MuPDF") -> list[str]:
     return out
 
 
+def _step_layers(doc: _DocInfo, shown=None) -> list[tuple[int, bool]]:
+    """The layer switches of a render: every ISO 19593 step group hidden, but ``shown`` (a step)."""
+    return [(s.layer, s is shown) for s in doc.steps]
+
+
+def _diff_plane(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """rows×W uint8: the largest per-plate change between two subtractive renders (rows×W×n)."""
+    return np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=-1).astype(np.uint8)
+
+
+def _mupdf_step_planes(worker: _MupdfWorker, info: _PageInfo, doc: _DocInfo, dpi: float, path: Path,
+                       base: list[tuple[str, np.ndarray]], notes: list[str], samples: bool) -> list:
+    """Each ISO 19593 step group's content on the page as a ``TechnicalPlane``: the page drawn with
+    that group alone shown, minus ``base`` (the uint8 planes drawn with none shown), the largest
+    change over the plates. Steps that change nothing on this page are left out."""
+    from inkproof.separations import TechnicalPlane
+
+    out = []
+    base_stack = np.stack([c for _, c in base], axis=-1)
+    for step in doc.steps:
+        raster = _MupdfRaster(worker, info, dpi, path, notes, layers=_step_layers(doc, step))
+        try:
+            plane = np.zeros(raster.shape, np.uint8)
+            h, w = raster.shape
+            rows = _rows_per_band(raster.strip_rows, w, _SCAN_PX)
+            for r0 in range(0, h, rows):
+                r1 = min(h, r0 + rows)
+                plane[r0:r1] = _diff_plane(raster.rows(r0, r1), base_stack[r0:r1])
+        finally:
+            raster.close()
+        if plane.any():
+            out.append(TechnicalPlane(step.label, plane if samples else _coverage_u8(plane), step.cls, "iso19593"))
+    return out
+
+
 def _render_mupdf(worker: _MupdfWorker, path: Path, doc: _DocInfo, dpi: float, box: Box,
                   samples: bool = False) -> list[Job] | list[PdfPageSamples]:
     jobs = []
     for info in doc.pages:
         notes: list[str] = []
-        raster = _MupdfRaster(worker, info, dpi, path, notes)
+        raster = _MupdfRaster(worker, info, dpi, path, notes, layers=_step_layers(doc))
         try:
-            planes = _whole_planes(raster, samples)
+            planes = _whole_planes(raster, samples or bool(doc.steps))  # steps: compared as samples
             notes += _warning_notes(raster.take_warnings())
         finally:
             raster.close()
-        jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box))
+        steps = _mupdf_step_planes(worker, info, doc, dpi, path, planes, notes, samples) if doc.steps else []
+        if doc.steps and not samples:
+            planes = [(n, _coverage_u8(c)) for n, c in planes]
+        jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box, steps))
     return jobs
 
 
@@ -956,9 +1019,14 @@ class _GsRun:
         out = Path(self._tmp.name) / "plates"
         out.mkdir(mode=0o700)
         self.folder = out
+        try:
+            source = _steps_hidden_copy(path, doc, Path(self._tmp.name)) if doc.steps else path.resolve()
+        except BaseException:
+            self.close()
+            raise
         args = ["-sDEVICE=tiffsep", f"-r{float(dpi)!r}", "-dOverprint=/enable", "-dPrintSpotCMYK=true",
                 "-sCompression=lzw", "-sPageList=" + ",".join(str(p.number) for p in self.order),
-                f"-sOutputFile={out / 'p%d.tif'}", "-f", str(path.resolve())]
+                f"-sOutputFile={out / 'p%d.tif'}", "-f", str(source)]
         try:
             run = _run_gs(exe, args, Path(self._tmp.name), timeout, path)
         except BaseException:
@@ -973,6 +1041,11 @@ class _GsRun:
     def engine_note(self) -> str:
         return (f"rasterised by {self.version} tiffsep at {self.dpi:g} dpi: CMYK + spot separations, "
                 "-dOverprint=/enable")
+
+    def step_notes(self, doc: _DocInfo) -> list[str]:
+        """What the gs engine does with ISO 19593 steps: hidden, listed, not drawn."""
+        return [f"ISO 19593 step {s.label!r} ({s.cls.kind}, {s.cls.role}): hidden, not inked (its lines are "
+                "drawn with --pdf-engine mupdf)" for s in doc.steps]
 
     def raster(self, info: _PageInfo, notes: list[str]) -> "_GsRaster":
         """The plates Ghostscript wrote for ``info``'s page, cut to its shown window."""
@@ -999,6 +1072,27 @@ class _GsRun:
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
+
+
+def _steps_hidden_copy(path: Path, doc: _DocInfo, folder: Path) -> Path:
+    """A copy of the PDF in ``folder`` whose default optional-content configuration (``/OCProperties
+    /D``, ISO 32000-1 §8.11.4.3) has every ISO 19593 step group OFF and the other groups as they were:
+    what Ghostscript renders for the ink proof (MuPDF switches the layers in its worker instead)."""
+    import pymupdf
+
+    steps = {s.xref for s in doc.steps}
+    with _quiet_mupdf():
+        try:
+            pdoc = pymupdf.open(str(path))
+            ocgs = pdoc.get_ocgs()
+            pdoc.set_layer(-1, on=[x for x, v in ocgs.items() if v["on"] and x not in steps],
+                           off=[x for x, v in ocgs.items() if not v["on"] or x in steps])
+            out = folder / "steps-hidden.pdf"
+            pdoc.save(str(out))
+            pdoc.close()
+        except (*_mupdf_errors(), ValueError, RuntimeError) as e:
+            raise InputError(f"cannot hide the ISO 19593 step groups ({_mupdf_message(e)})", path) from None
+    return out
 
 
 class _GsRaster:
@@ -1100,6 +1194,7 @@ def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float,
             raster = run.raster(info, notes)
             planes = _whole_planes(raster, samples)
             raster.close()
+            notes += run.step_notes(doc)
             jobs[info.number] = _finish(planes, info, doc, dpi, path, run.engine_note(), notes, box)
     finally:
         run.close()
@@ -1129,8 +1224,10 @@ class PdfPageBands:
     """
 
     def __init__(self, raster, info: _PageInfo, doc: _DocInfo, dpi: float, box: Box, path: Path,
-                 engine_note: str, notes: list[str], on_close):
+                 engine_note: str, notes: list[str], on_close, steps: Sequence = ()):
         self._raster, self._on_close = raster, on_close
+        #: (ProcStep, raster of the page with that step group alone shown): drawn step lines
+        self._steps = list(steps)
         #: the private folder holding Ghostscript's plates until ``close`` (None for MuPDF)
         self.scratch: Path | None = getattr(raster, "folder", None)
         self.path = path
@@ -1139,13 +1236,24 @@ class PdfPageBands:
         self.dpi = (dpi, dpi)
         self.strip_rows = raster.strip_rows
         self.icc_profile, self.icc_description = doc.icc_profile, doc.icc_description
-        spots = [i for i, n in enumerate(raster.inks) if n not in PROCESS_INKS]
-        printed = self._printed(spots)
+        classes = {i: classify_name(n) for i, n in enumerate(raster.inks) if n not in PROCESS_INKS}
+        spots = [i for i, c in classes.items() if c.inked]
+        printed = self._printed(list(classes))
         painted = [raster.inks[i] for i in spots if printed[i]]
         unpainted = [raster.inks[i] for i in spots if not printed[i]]
+        others = [i for i, c in classes.items() if not c.inked and printed[i]]
         self._channels = [raster.inks.index(n) for n in PROCESS_INKS] + [raster.inks.index(n) for n in painted]
         self.names = PROCESS_INKS + tuple(painted)
-        self.notes = _page_notes(info, doc, box, engine_note, notes, painted, unpainted)
+        #: technical and finishing plates (``inkproof.separations``), each (name, class, band channel):
+        #: their samples follow the inks' in every band, they are not in ``names``
+        self.not_inked = tuple((raster.inks[i], classes[i], len(self._channels) + k) for k, i in enumerate(others))
+        self._channels += others
+        first = len(self._channels)
+        self.not_inked += tuple((st.label, st.cls, first + k) for k, (st, _) in enumerate(self._steps))
+        self.notes = _page_notes(info, doc, box, engine_note, notes, painted, unpainted) \
+            + tuple(not_inked_note(n, c) for n, c, _ in self.not_inked) \
+            + tuple(f"ISO 19593 step {st.label!r} ({st.cls.kind}, {st.cls.role}): hidden, not inked"
+                    for st in doc.steps if st not in [x for x, _ in self._steps])
         #: what the engine warned about while drawing the bands, after ``notes`` were fixed (notes
         #: starting with ``WARNING_PREFIX``: the page may have lost objects)
         self.warnings: list[str] = []
@@ -1168,13 +1276,16 @@ class PdfPageBands:
         return _rows_per_band(self.strip_rows, self.shape[1], max_px)
 
     def bands(self, rows: int) -> Iterator[tuple[int, np.ndarray]]:
-        """(first row, uint8 samples rows × W × len(names)) per band, top to bottom; ``rows`` a
-        multiple of ``strip_rows``."""
+        """(first row, uint8 samples rows × W × (len(names) + len(not_inked))) per band, top to
+        bottom; ``rows`` a multiple of ``strip_rows``."""
         if rows < 1 or rows % self.strip_rows:
             raise ValueError(f"bands of {rows} rows: use a multiple of {self.strip_rows}")
         h = self.shape[0]
         for r0 in range(0, h, rows):
-            raw = self._raster.rows(r0, min(h, r0 + rows), self._channels)
+            raw = self._raster.rows(r0, min(h, r0 + rows), None if self._steps else self._channels)
+            if self._steps:  # each drawn step's content: that group shown, minus none shown
+                planes = [_diff_plane(r.rows(r0, min(h, r0 + rows)), raw) for _, r in self._steps]
+                raw = np.concatenate([raw[..., self._channels], np.stack(planes, axis=-1)], axis=-1)
             self.warnings += [w for w in _warning_notes(self._raster.take_warnings()) if w not in self.warnings]
             yield r0, raw
 
@@ -1215,15 +1326,26 @@ def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, 
         run = _GsRun(path, doc, dpi, float(timeout), streamed=True)
         try:
             raster = run.raster(info, notes)
+            notes += run.step_notes(doc)
             return PdfPageBands(raster, info, doc, dpi, box, path, run.engine_note(), notes, run.close)
         except BaseException:
             run.close()
             raise
+    extra: list[_MupdfWorker] = []
+
+    def close_all():
+        for w in [worker, *extra]:
+            w.close()
     try:
-        raster = _MupdfRaster(worker, info, dpi, path, notes, streamed=True)
-        bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, worker.close)
+        raster = _MupdfRaster(worker, info, dpi, path, notes, streamed=True, layers=_step_layers(doc))
+        steps = []
+        for step in (s for s in doc.steps if s.cls.drawn):  # one more worker each, drawn in step
+            extra.append(_MupdfWorker(path, float(timeout), float(memory_mb)))
+            steps.append((step, _MupdfRaster(extra[-1], info, dpi, path, notes, streamed=True,
+                                             layers=_step_layers(doc, step))))
+        bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, close_all, steps)
     except BaseException:
-        worker.close()
+        close_all()
         raise
     # as read_pdf notes them, from what is drawn so far (recording the page, the spot scan)
     bands.notes += tuple(_warning_notes(raster.take_warnings()))
