@@ -50,7 +50,7 @@ def _dash_mask(rows: int, cols: int, row0: int, dpi: tuple[float, float]) -> np.
 def draw_marks(rgb_encoded: np.ndarray, planes: Sequence, *, dpi: tuple[float, float], row0: int = 0,
                full_scale: float = 1.0) -> np.ndarray:
     """``rgb_encoded`` (H×W×3, display-encoded; float in [0, ``full_scale``] or integer codes with
-    ``full_scale`` = 2^bits − 1) with the drawn planes (``TechnicalPlane``\\ s whose role is cutting,
+    ``full_scale`` = 2^bits − 1) with the drawn planes (``TechnicalPlane`` planes whose role is cutting,
     creasing or perforating; their ``coverage`` float32 [0, 1] H×W, the rows ``row0``… of the page)
     drawn over it. Returns a new array of the input's dtype; the input is not changed. Planes of other
     roles are ignored."""

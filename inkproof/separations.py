@@ -113,7 +113,7 @@ NAME_RULES: dict[str, tuple[Kind, tuple[str, ...], tuple[str, ...]]] = {
     "dimensions": ("technical", ("dimension", "dimensions", "bemassung", "masse", "cotes",
                                  "cotation", "measurements"), ("bemassung",)),
     "annotation": ("technical", ("annotation", "annotations", "info", "notes", "comment", "comments",
-                                 "technical", "tech", "slug", "jobinfo"), ()),
+                                 "technical", "jobinfo"), ()),
     "legend": ("technical", ("legend", "legende", "leyenda"), ()),
     "positions": ("technical", ("positions", "position"), ()),
     "registration": ("technical", ("registration", "passer", "passkreuze", "all"), ()),
@@ -157,10 +157,14 @@ def _words(name: str) -> list[str]:
 
 
 def _match(word: str) -> str | None:
-    for role, (_, whole, suffixes) in NAME_RULES.items():
+    """The role of one folded word: a whole-word match first (``perfcutcontour``), then a suffix."""
+    for role, (_, whole, _) in NAME_RULES.items():
         if word in whole:
             return role
-        if word not in _NOT_SUFFIX and any(word.endswith(s) and len(word) > len(s) + 1 for s in suffixes):
+    if word in _NOT_SUFFIX:
+        return None
+    for role, (_, _, suffixes) in NAME_RULES.items():
+        if any(word.endswith(s) and len(word) > len(s) + 1 for s in suffixes):
             return role
     return None
 

@@ -8,15 +8,19 @@ requests read from stdin, one JSON object per line, each with one JSON line on s
 
 * ``{"op": "page", "page": N, "ctm": [a, b, c, d, e, f], "window": [x0, y0, x1, y1]}`` — load page N
   (1-based), set every separation it lists to ``FZ_SEPARATION_SPOT``, record its display list →
-  ``{"inks": [hex of each ink name's bytes], "warnings": [...]}``. An optional ``"layers": [[L, on],
-  ...]`` first shows (on = true) or hides optional-content group L (its index in ``/OCProperties
-  /OCGs``, MuPDF's layer number: ``pdf_enable_layer``) for this and later pages.
+  ``{"inks": [hex of each ink name's bytes], "warnings": [...]}``. An optional ``"layers": [[X, on],
+  ...]`` first shows (on = true) or hides the optional-content group of object number X
+  (``pdf_enable_layer``) for this and later pages.
 * ``{"op": "rows", "r0": R0, "r1": R1, "strip": S}`` — draw window rows R0…R1 of the current page in
   strips of S rows → ``{"bytes": N, "n": planes, "warnings": [...]}`` then N bytes: (R1 − R0) × W × n
   subtractive uint8 samples (0 = no ink), row-major.
 * ``{"op": "images", "page": N}`` — every image placement on page N (``pymupdf.Page.get_image_info``
   without hashes: the placements are read from the content stream, no image is decoded) →
   ``{"images": [[xref, width, height, [x0, y0, x1, y1]], ...], "warnings": [...]}``.
+
+* ``{"op": "registration"}`` — before any page: reopen the PDF with every ``/Separation /All``
+  colour space renamed ``REGISTRATION_PLATE`` (``rename_registration``), so registration marks
+  paint a plate of their own instead of every plate → ``{"renamed": N, "warnings": [...]}``.
 
 A failure is ``{"error": "one line", "kind": "memory" | "mupdf"}`` and the worker exits. The parent
 bounds the time (it kills the worker when its deadline passes); the memory limit makes MuPDF's
@@ -100,16 +104,64 @@ class _Page:
         return n, buf
 
 
+#: The plate registration colour (``/All``, ISO 32000-1 §8.6.6.4) is drawn on when set apart.
+REGISTRATION_PLATE = "Registration (All)"
+_ALL_SEPARATION = re.compile(r"/Separation\s*/All(?=[\s/\[\]<>()%]|$)")
+
+
+def rename_registration(pdoc) -> int:
+    """Rename every ``/Separation /All`` colour space of the open ``pymupdf.Document`` to
+    ``REGISTRATION_PLATE`` (in memory; stream data untouched): number of colour spaces renamed."""
+    import pymupdf
+    renamed = 0
+    pdf_name = "/" + "".join(c if c.isalnum() else f"#{ord(c):02X}" for c in REGISTRATION_PLATE)
+    for xref in range(1, pdoc.xref_length()):
+        try:
+            text = pdoc.xref_object(xref, compressed=True)
+        except pymupdf.mupdf.FzErrorBase:  # a broken object: nothing MuPDF could draw from it either
+            continue
+        new, n = _ALL_SEPARATION.subn("/Separation " + pdf_name, text)
+        if n:
+            pdoc.update_object(xref, new)
+            renamed += n
+    return renamed
+
+
+def _layer_numbers(mupdf, pdf) -> dict[int, int]:
+    """Object number of each optional-content group → MuPDF's layer number (``pdf_enable_layer``'s
+    index, which need not follow the ``/OCGs`` array: MuPDF 1.28 numbers them in another order).
+    Found by switching each layer and seeing which group ``pdf_is_ocg_hidden`` then reports changed."""
+    name = mupdf.pdf_new_name
+    root = mupdf.pdf_dict_get(mupdf.pdf_trailer(pdf), name("Root"))
+    ocgs = mupdf.pdf_dict_get(mupdf.pdf_dict_get(root, name("OCProperties")), name("OCGs"))
+    objs = [mupdf.pdf_array_get(ocgs, i) for i in range(mupdf.pdf_array_len(ocgs))]
+    stack = mupdf.PdfResourceStack()  # no resources: the groups are given as objects
+
+    def hidden():
+        return [bool(mupdf.pdf_is_ocg_hidden(pdf, stack, "View", o)) for o in objs]
+    numbers = {}
+    for layer in range(mupdf.pdf_count_layers(pdf)):
+        was = mupdf.pdf_layer_is_enabled(pdf, layer)
+        mupdf.pdf_enable_layer(pdf, layer, 1)
+        shown = hidden()
+        mupdf.pdf_enable_layer(pdf, layer, 0)
+        changed = [i for i, (a, b) in enumerate(zip(shown, hidden())) if a != b]
+        mupdf.pdf_enable_layer(pdf, layer, 1 if was else 0)
+        if len(changed) == 1:
+            numbers[mupdf.pdf_to_num(objs[changed[0]])] = layer
+    return numbers
+
+
 def _enable_layers(mupdf, doc, layers) -> None:
-    """Show or hide optional-content groups (``[[layer, on], ...]``) before a page is recorded."""
+    """Show or hide optional-content groups (``[[object number, on], ...]``) before a page is recorded."""
     if not layers:
         return
     pdf = mupdf.pdf_specifics(doc)
-    count = mupdf.pdf_count_layers(pdf)
-    for layer, on in layers:
-        if not 0 <= int(layer) < count:
-            raise ValueError(f"layer {layer} does not exist (the PDF has {count})")
-        mupdf.pdf_enable_layer(pdf, int(layer), 1 if on else 0)
+    numbers = _layer_numbers(mupdf, pdf)
+    for xref, on in layers:
+        if int(xref) not in numbers:
+            raise ValueError(f"optional-content group {xref} is no layer MuPDF can switch")
+        mupdf.pdf_enable_layer(pdf, numbers[int(xref)], 1 if on else 0)
 
 
 def _xref(sizes: list[tuple[int, int, int]], width: int, height: int) -> int:
@@ -138,7 +190,12 @@ def main(argv: list[str]) -> int:
         for line in sys.stdin.buffer:
             req = json.loads(line)
             op = req["op"]
-            if op == "page":
+            if op == "registration":
+                pdoc = pymupdf.Document(path)
+                renamed = rename_registration(pdoc)
+                doc = pdoc.this
+                _send(out, {"renamed": renamed, "warnings": _warnings(tools)})
+            elif op == "page":
                 page = None
                 _enable_layers(mupdf, doc, req.get("layers", ()))
                 page = _Page(mupdf, doc, int(req["page"]), req["ctm"], req["window"])

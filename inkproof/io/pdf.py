@@ -593,7 +593,7 @@ def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo
             path: Path, engine_note: str, notes: list[str], box: Box, steps=()) -> Job | PdfPageSamples:
     """Plates → Job (float32 planes) or PdfPageSamples (uint8 planes): process inks first (all
     four, always), then the painted spots; technical and finishing plates (``inkproof.separations``)
-    and the ISO 19593 ``steps`` (``TechnicalPlane``\ s of the same dtype) go to ``technical`` and
+    and the ISO 19593 ``steps`` (``TechnicalPlane`` planes of the same dtype) go to ``technical`` and
     ``finishes``."""
     shape, dtype = next(iter((c.shape, c.dtype) for _, c in planes))
     planes, not_inked = split_planes(planes)  # technical and finishing plates are no inks (separations.py)
@@ -857,7 +857,7 @@ def _warning_notes(warnings: Sequence[str], engine: str = "MuPDF") -> list[str]:
 
 def _step_layers(doc: _DocInfo, shown=None) -> list[tuple[int, bool]]:
     """The layer switches of a render: every ISO 19593 step group hidden, but ``shown`` (a step)."""
-    return [(s.layer, s is shown) for s in doc.steps]
+    return [(s.xref, s is shown) for s in doc.steps]
 
 
 def _diff_plane(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -1006,7 +1006,8 @@ class _GsRun:
     """One Ghostscript ``tiffsep`` run over the selected pages, its plates in a private temporary
     folder that ``close`` deletes. Always ``-dSAFER``, bounded by ``timeout`` seconds."""
 
-    def __init__(self, path: Path, doc: _DocInfo, dpi: float, timeout: float, *, streamed: bool = False):
+    def __init__(self, path: Path, doc: _DocInfo, dpi: float, timeout: float, *, streamed: bool = False,
+                 registration: bool = False):
         exe = _gs_executable()
         self.version = gs_version() or "Ghostscript"
         self.path, self.dpi = path, dpi
@@ -1020,7 +1021,8 @@ class _GsRun:
         out.mkdir(mode=0o700)
         self.folder = out
         try:
-            source = _steps_hidden_copy(path, doc, Path(self._tmp.name)) if doc.steps else path.resolve()
+            source = (_prepared_copy(path, doc, Path(self._tmp.name), registration)
+                      if doc.steps or registration else path.resolve())
         except BaseException:
             self.close()
             raise
@@ -1074,24 +1076,30 @@ class _GsRun:
             self._tmp = None
 
 
-def _steps_hidden_copy(path: Path, doc: _DocInfo, folder: Path) -> Path:
+def _prepared_copy(path: Path, doc: _DocInfo, folder: Path, registration: bool) -> Path:
     """A copy of the PDF in ``folder`` whose default optional-content configuration (``/OCProperties
-    /D``, ISO 32000-1 §8.11.4.3) has every ISO 19593 step group OFF and the other groups as they were:
-    what Ghostscript renders for the ink proof (MuPDF switches the layers in its worker instead)."""
+    /D``, ISO 32000-1 §8.11.4.3) has every ISO 19593 step group OFF and the other groups as they were,
+    and (``registration``) ``/All`` renamed to a plate of its own: what Ghostscript renders (the
+    MuPDF worker switches layers and renames in memory instead)."""
     import pymupdf
+
+    from inkproof.io._mupdf_worker import rename_registration
 
     steps = {s.xref for s in doc.steps}
     with _quiet_mupdf():
         try:
             pdoc = pymupdf.open(str(path))
-            ocgs = pdoc.get_ocgs()
-            pdoc.set_layer(-1, on=[x for x, v in ocgs.items() if v["on"] and x not in steps],
-                           off=[x for x, v in ocgs.items() if not v["on"] or x in steps])
+            if steps:
+                ocgs = pdoc.get_ocgs()
+                pdoc.set_layer(-1, on=[x for x, v in ocgs.items() if v["on"] and x not in steps],
+                               off=[x for x, v in ocgs.items() if not v["on"] or x in steps])
+            if registration:
+                rename_registration(pdoc)
             out = folder / "steps-hidden.pdf"
             pdoc.save(str(out))
             pdoc.close()
         except (*_mupdf_errors(), ValueError, RuntimeError) as e:
-            raise InputError(f"cannot hide the ISO 19593 step groups ({_mupdf_message(e)})", path) from None
+            raise InputError(f"cannot prepare the PDF for Ghostscript ({_mupdf_message(e)})", path) from None
     return out
 
 
@@ -1185,9 +1193,9 @@ class _GsRaster:
 
 
 def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float,
-               samples: bool = False) -> list[Job] | list[PdfPageSamples]:
+               samples: bool = False, registration: bool = False) -> list[Job] | list[PdfPageSamples]:
     jobs: dict[int, Job | PdfPageSamples] = {}
-    run = _GsRun(path, doc, dpi, timeout)
+    run = _GsRun(path, doc, dpi, timeout, registration=registration)
     try:
         for info in run.order:
             notes: list[str] = []
@@ -1406,22 +1414,27 @@ def read_pdf(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | S
 
 def read_pdf_samples(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | Sequence[int] | None = None,
                      engine: Engine = "mupdf", box: Box = "trim", timeout: float = PDF_TIMEOUT_S,
-                     memory_mb: float = MUPDF_MEMORY_MB) -> list[PdfPageSamples]:
+                     memory_mb: float = MUPDF_MEMORY_MB, registration_plate: bool = False) -> list[PdfPageSamples]:
     """``read_pdf`` with each plate kept as the engine's uint8 samples (``PdfPageSamples``; its
     ``job()`` is ``read_pdf``'s ``Job``): for checks that need no float coverage, at a quarter of
     the memory (a Letter page at 600 dpi: 34 MB a plate instead of 135 MB). Domain, notes and
-    errors as ``read_pdf``."""
-    return _read(path, dpi, pages, engine, box, timeout, memory_mb, samples=True)
+    errors as ``read_pdf``. ``registration_plate``: the registration colour ``/All`` paints a
+    technical plate of its own, ``REGISTRATION_PLATE``, instead of every plate (preflight: crop and
+    registration marks are no ink coverage)."""
+    return _read(path, dpi, pages, engine, box, timeout, memory_mb, samples=True, registration=registration_plate)
 
 
-def _read(path, dpi, pages, engine, box, timeout, memory_mb, *, samples: bool):
+def _read(path, dpi, pages, engine, box, timeout, memory_mb, *, samples: bool, registration: bool = False):
     path = Path(path)
     dpi = _check_options(path, engine, box, dpi)
     if engine == "gs":
-        return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout), samples)
+        return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout), samples, registration)
     worker = _MupdfWorker(path, float(timeout), float(memory_mb))  # its imports overlap the structure read
     try:
-        return _render_mupdf(worker, path, _read_structure(path, pages, box), dpi, box, samples)
+        doc = _read_structure(path, pages, box)
+        if registration:
+            worker.request({"op": "registration"})
+        return _render_mupdf(worker, path, doc, dpi, box, samples)
     finally:
         worker.close()
 

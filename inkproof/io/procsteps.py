@@ -18,7 +18,7 @@ Perforating, Bleed, FoilStamping, ColdFoilStamping, Embossing, Debossing, Drilli
 The reader draws the page with every step group hidden (``pdf_enable_layer`` in the MuPDF worker:
 the ink proof), and each step group's content as its own plane: the page drawn with that group
 alone shown, minus the page with none shown (``inkproof.io.pdf``). Steps are found in the
-document's ``/OCProperties /OCGs`` array; the array index is MuPDF's layer number.
+document's ``/OCProperties /OCGs`` array and switched by object number.
 """
 
 from __future__ import annotations
@@ -34,8 +34,7 @@ __all__ = ["ProcStep", "read_steps"]
 class ProcStep:
     """One optional-content group carrying ISO 19593-1 processing-step metadata.
 
-    ``layer``: its index in ``/OCProperties /OCGs`` (MuPDF's layer number), ``xref`` its object
-    number, ``name`` its ``/Name``, ``group`` / ``step_type`` the PDF names (no slash; None when
+    ``layer``: its index in ``/OCProperties /OCGs``, ``xref`` its object number, ``name`` its ``/Name``, ``group`` / ``step_type`` the PDF names (no slash; None when
     absent), ``cls`` what it is to the proof."""
 
     layer: int

@@ -80,7 +80,8 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
     path = Path(path)
     pdf = path.is_file() and _is_pdf(path)
     if pdf:
-        jobs = read_pdf_samples(path, dpi=float(dpi or rules["check-dpi"]))  # uint8: a quarter of float32
+        jobs = read_pdf_samples(path, dpi=float(dpi or rules["check-dpi"]),  # uint8: a quarter of float32
+                                registration_plate=True)  # /All marks on a plate of their own: no TAC
     else:
         jobs = [read_job(path, dpi=dpi)]
     pages = [check_page(j, rules=rules, library=library, press=press, display=display, page=i + 1, is_pdf=pdf)

@@ -8,7 +8,11 @@ Check ids (``Finding.id``) and what they look at — thresholds come from the ru
 ``unknown-spot``       a spot name the ink library does not know (a proof would refuse it)
 ``duplicate-spot``     names that would make two plates of one ink: ``Gold``/``GOLD``/``Gold 2``,
                        ``PANTONE 871 C``/``PANTONE 871C``, or two names the library maps to one ink
-``tac``                total area coverage (process + spots): maximum, and the area above the limit
+``tac``                total area coverage (process + spots): maximum, and the area above the limit;
+                       technical and finishing planes and the registration colour ``/All`` (crop
+                       and registration marks) are no ink and not counted
+``not-inked``          info per technical or finishing plane (die line, dimensions, white, varnish,
+                       foil, emboss, ISO 19593 step…): listed, not inked (``inkproof.separations``)
 ``metallic-thin``      metallic lines/text thinner than ``metallic-min-line-mm``: what a binary
                        opening with a disc of that diameter (in pixels at the check dpi) removes,
                        less the rounded-off corners of wide shapes (see ``thin_mask``)
@@ -390,6 +394,11 @@ def check_page(job: Job | PdfPageSamples, *, rules: RuleSet, library: InkLibrary
                                  f"prints on {share:.1f} % of the page", printed, dpi, page, [s.name],
                                  value=mean))
         del printed  # page-sized masks live no longer than their finding needs them (here and below)
+
+    # technical and finishing planes (and /All marks): listed, never inked, not in the TAC below
+    for t in getattr(job, "not_inked", ()):
+        findings.append(_spatial("not-inked", "info", f"{t.name}: {t.cls.kind} plane ({t.cls.role}; "
+                                 f"{t.cls.reason}), listed, not inked", t.coverage > 0, dpi, page, [t.name]))
 
     # spot names
     for name in unknown:

@@ -8,7 +8,7 @@ from inkproof import __version__
 from inkproof.preflight.checks import PageResult
 
 #: Version of the JSON report layout; bump the major part on any incompatible change.
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"  # 1.1: job.not_inked, finding id not-inked
 VERDICT_EXIT = {"pass": 0, "fail": 1, "warnings": 3}
 
 
@@ -39,7 +39,8 @@ def build_report(source: Path, pages: list[PageResult], *, rules, press: str, di
                 "dpi": list(first.dpi), "size_mm": [round(v, 3) for v in first.size_mm],
                 "size_px": [first.shape[1], first.shape[0]], "separations": list(first.names),
                 "icc_description": first.icc_description,
-                "notes": [n for p in pages for n in p.job.notes]},
+                "notes": [n for p in pages for n in p.job.notes],
+                "not_inked": _not_inked(pages)},
         "settings": {"press": press, "display": display, "rules": rules.to_json(),
                      "ink_library_sha256_16": library.digest(),
                      "ink_library_files": [str(s) for s in library.sources]},
@@ -47,6 +48,15 @@ def build_report(source: Path, pages: list[PageResult], *, rules, press: str, di
         "summary": summarize(findings),
         "findings": [dict(f.to_json(), ref=f"F{i + 1}") for i, f in enumerate(findings)],
     }
+
+
+def _not_inked(pages: list[PageResult]) -> list[dict]:
+    """Technical and finishing planes of every page (``inkproof.separations``): each once, with its pages."""
+    out: dict[str, dict] = {}
+    for p in pages:
+        for t in getattr(p.job, "not_inked", ()):
+            out.setdefault(t.name, dict(t.describe(), pages=[]))["pages"].append(p.page)
+    return list(out.values())
 
 
 _STYLE = {"error": "bold red", "warning": "yellow", "info": "dim"}
@@ -60,6 +70,9 @@ def print_summary(report: dict, console, *, show_info: bool = False) -> None:
     console.print(f"[bold]{job['source']}[/bold]: {job['pages']} page(s), {job['size_mm'][0]:.1f}×"
                   f"{job['size_mm'][1]:.1f} mm, rules {report['settings']['rules']['name']}, "
                   f"press {report['settings']['press']}")
+    if report["job"].get("not_inked"):
+        console.print("  listed, not inked: " + ", ".join(f"{t['name']} ({t['class']}, {t['role']})"
+                                                          for t in report["job"]["not_inked"]))
     console.print("  inks: " + ", ".join(f"{i['name']} {i['coverage_percent']:.1f} %"
                                          + ("" if i["definition"] else " (unknown)") for i in report["inks"]))
     rows = [f for f in report["findings"] if show_info or f["severity"] != "info"]
