@@ -8,7 +8,7 @@ hairline is about one pixel at 300 dpi):
 | role        | colour (display-encoded RGB) | line   |
 |-------------|------------------------------|--------|
 | cutting     | red (1, 0, 0)                | solid  |
-| creasing    | blue (0, 0.35, 1)            | dashed |
+| creasing    | blue (0, 0, 1)               | dashed |
 | perforating | red (1, 0, 0)                | dashed |
 
 opacity α = ``MARK_OPACITY`` · min(1, 2 · coverage) (an anti-aliased hairline of coverage ≥ 0.5 is
@@ -16,6 +16,7 @@ drawn at full strength); dashes are ``DASH_MM`` on, ``DASH_MM`` off, along x and
 checkerboard of that pitch on the page, so a dashed line's pattern is fixed to the sheet and
 identical in a whole-page and a banded proof). Other technical planes (dimensions, annotation…) and
 finishes are listed, never drawn. ``--no-marks`` turns the overlay off (``RenderSettings.marks``).
+The live viewer draws the same lines into its diffuse layer (display-linear, before its gloss).
 """
 
 from __future__ import annotations
@@ -28,9 +29,10 @@ from inkproof.job import MM_PER_INCH
 
 __all__ = ["DASH_MM", "MARK_COLOURS", "MARK_OPACITY", "draw_marks"]
 
-#: Line colour per role, display-encoded RGB in [0, 1]: red is the die-line colour of packaging CAD
-#: (ArtiosCAD, Esko), blue sets creases apart from cuts.
-MARK_COLOURS = {"cutting": (1.0, 0.0, 0.0), "creasing": (0.0, 0.35, 1.0), "perforating": (1.0, 0.0, 0.0)}
+#: Line colour per role, display RGB in [0, 1]: red is the die-line colour of packaging CAD
+#: (ArtiosCAD, Esko), blue sets creases apart from cuts. Components 0 and 1 only, so the colour is
+#: the same display-encoded and display-linear (the live viewer draws them into its linear layer).
+MARK_COLOURS = {"cutting": (1.0, 0.0, 0.0), "creasing": (0.0, 0.0, 1.0), "perforating": (1.0, 0.0, 0.0)}
 #: Roles drawn dashed.
 DASHED = frozenset({"creasing", "perforating"})
 #: Dash length and gap on the sheet (mm): the 1–3 mm of crease and perforation symbols in CAD output.

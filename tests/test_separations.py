@@ -67,7 +67,7 @@ def test_technical_and_finishing_names_are_classified(name, kind, role):
 
 @pytest.mark.parametrize("name", ["Cyan", "Black", "Gold", "Silver", "PANTONE 871 C", "PANTONE Warm White",
                                   "Gold Foil", "Silver foil", "Red", "Original", "PrCyan", "UV Blue", "Slug Only",
-                                  "Lackrot Pantone", "Cutty Sark Green"])
+                                  "Lack Rot", "Cutty Sark Green"])
 def test_inks_stay_inks(name):
     """Black is no varnish ('lack'); a foil with a colour word is a metallic ink; a colour named
     after a finish word plus other words (PANTONE Warm White) is an ink."""
@@ -336,3 +336,20 @@ def test_preflight_tac_of_a_tiff_leaves_out_its_die_cut_channel(die_tiff):
     result = preflight_file(die_tiff)
     tac = [f for f in result.pages[0].findings if f.id == "tac"][0]
     assert tac.value == pytest.approx(100.0, abs=0.5)  # solid gold under the die line: 100 %, not 200 %
+
+
+def test_live_viewer_layers_carry_the_die_line_unless_marks_are_off(die_tiff):
+    from inkproof import render
+    from inkproof.web import layers as L
+
+    job = L.resample_job(read_job(die_tiff), view_dpi=150)  # the viewer's resolution: planes resampled alike
+    assert [t.name for t in job.technical] == ["Die Cut"] and job.technical[0].coverage.shape == job.shape
+    drawn = L.layer_arrays(render.prepare(job, render.RenderSettings()))["diffuse"].astype(np.float32)
+    plain = L.layer_arrays(render.prepare(job, render.RenderSettings(marks=False)))["diffuse"].astype(np.float32)
+    line = job.technical[0].coverage >= 0.5
+    assert line.any()
+    red = drawn[line][:, :3]
+    assert (red[:, 0] > 0.85).all() and (red[:, 1:] < 0.1 + 0.1 * plain[line][:, 1:3]).all()
+    np.testing.assert_array_equal(drawn[job.technical[0].coverage == 0], plain[job.technical[0].coverage == 0])
+    off = L.without_separations(job, ["Gold"])  # switching an ink off keeps the die line
+    assert [t.name for t in off.technical] == ["Die Cut"]

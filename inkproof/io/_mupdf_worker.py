@@ -191,9 +191,9 @@ def main(argv: list[str]) -> int:
             req = json.loads(line)
             op = req["op"]
             if op == "registration":
-                pdoc = pymupdf.Document(path)
-                renamed = rename_registration(pdoc)
-                doc = pdoc.this
+                registration_doc = pymupdf.Document(path)  # kept open: ``doc`` is its document now
+                renamed = rename_registration(registration_doc)
+                doc = registration_doc.this
                 _send(out, {"renamed": renamed, "warnings": _warnings(tools)})
             elif op == "page":
                 page = None

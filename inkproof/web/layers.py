@@ -84,12 +84,14 @@ def resample_job(job: Job, *, view_dpi: float = VIEW_DPI, max_side: int = MAX_TE
     nh, nw = view_shape((h, w), job.dpi, view_dpi=view_dpi, max_side=max_side)
     if (nh, nw) == (h, w):
         return job
-    seps = tuple(dataclasses.replace(s, coverage=np.clip(
-        cv2.resize(np.ascontiguousarray(s.coverage), (nw, nh), interpolation=cv2.INTER_AREA), 0.0, 1.0
-    ).astype(np.float32)) for s in job.separations)
+    def area(planes):  # separations and the not-inked planes alike (die lines stay drawn)
+        return tuple(dataclasses.replace(s, coverage=np.clip(
+            cv2.resize(np.ascontiguousarray(s.coverage), (nw, nh), interpolation=cv2.INTER_AREA), 0.0, 1.0
+        ).astype(np.float32)) for s in planes)
     dpi = (job.dpi[0] * nw / w, job.dpi[1] * nh / h)
     note = f"resampled for the live viewer from {w}×{h} px ({job.dpi[0]:g} dpi) to {nw}×{nh} (area average)"
-    return Job(seps, dpi, job.source, job.icc_profile, job.icc_description, job.notes + (note,))
+    return dataclasses.replace(job, separations=area(job.separations), dpi=dpi, notes=job.notes + (note,),
+                               technical=area(job.technical), finishes=area(job.finishes))
 
 
 def resample_normals(normals: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray | None:
@@ -116,7 +118,7 @@ def without_separations(job: Job, off) -> Job:
         return job
     seps = tuple(dataclasses.replace(s, coverage=np.zeros_like(s.coverage)) if s.name in off else s
                  for s in job.separations)
-    return Job(seps, job.dpi, job.source, job.icc_profile, job.icc_description, job.notes)
+    return dataclasses.replace(job, separations=seps)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -238,6 +240,9 @@ def layer_arrays(static) -> dict[str, np.ndarray | None]:
     g = static.gloss
     diffuse = np.ones((n, 4), np.float32)
     diffuse[:, :3] = static.rgb_diffuse.reshape(n, 3)
+    if static.settings.marks and static.job.technical:  # die lines over the page, as the proof draws them
+        from inkproof.marks import draw_marks
+        diffuse[:, :3] = draw_marks(static.rgb_diffuse, static.job.technical, dpi=static.job.dpi).reshape(n, 3)
     f0m = np.zeros((n, 4), np.float32)
     f0m[g.index, :3] = g.f0
     f0m[g.index, 3] = g.metallic
