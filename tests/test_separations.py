@@ -249,13 +249,31 @@ def test_step_groups_and_varnish_are_not_inked(carton, engine):
         np.testing.assert_array_equal(job.coverage(name), bare.coverage(name), err_msg=name)
     assert [t.name for t in job.finishes] == ["Varnish"] and job.finishes[0].cls.role == "varnish"
     assert job.finishes[0].coverage.max() == 1.0
-    if engine == "mupdf":
-        assert [(t.name, t.cls.role, t.source) for t in job.technical] == [
-            ("Die line (Structural/Cutting)", "cutting", "iso19593"), ("Crease (Structural/Creasing)", "creasing", "iso19593")]
-        cut = job.technical[0].coverage
-        assert cut.max() == 1.0 and not (cut > 0)[~_cut_mask(cut.shape)].any()
-    else:
-        assert any("'Die line (Structural/Cutting)'" in n and "hidden, not inked" in n for n in job.notes)
+    assert [(t.name, t.cls.role, t.source) for t in job.technical] == [
+        ("Die line (Structural/Cutting)", "cutting", "iso19593"), ("Crease (Structural/Creasing)", "creasing", "iso19593")]
+    cut = job.technical[0].coverage
+    assert cut.max() == 1.0 and not (cut > 0)[~_cut_mask(cut.shape)].any()
+    assert any("'Die line (Structural/Cutting)' is a technical plane (cutting" in n for n in job.notes)
+
+
+def test_step_planes_agree_between_engines_whole_and_banded(carton):
+    """MuPDF and Ghostscript draw the die line on the same pixels, and the banded reader's step
+    planes are the whole-page reader's. Ghostscript's lines are a pixel wider: it paints every pixel
+    a path touches (the PostScript fill rule; a 2 pt stroke at 72 dpi is 3 px there, 2 px in MuPDF)."""
+    from inkproof.io.pdf import open_pdf_page
+
+    planes = {}
+    for engine in ("mupdf", "gs"):
+        whole = {t.name: t.coverage for t in read_job(carton["steps"], dpi=DPI, pdf_engine=engine).technical}
+        with open_pdf_page(carton["steps"], dpi=DPI, engine=engine) as pages:
+            assert [n for n, _, _ in pages.not_inked] == ["Varnish", *whole]
+            banded = np.concatenate([raw for _, raw in pages.bands(pages.band_rows(1 << 20))])
+        for name, _, channel in pages.not_inked[1:]:
+            np.testing.assert_array_equal(banded[..., channel] / np.float32(255), whole[name], err_msg=name)
+        planes[engine] = whole
+    for name in planes["mupdf"]:
+        a, b = planes["mupdf"][name] >= 0.5, planes["gs"][name] >= 0.5
+        assert (a & b).sum() >= 0.95 * a.sum() and a.sum() <= b.sum() <= 2 * a.sum(), name
 
 
 def test_step_lines_drawn_whole_and_banded_alike_and_gone_with_no_marks(carton, tmp_path):

@@ -860,33 +860,53 @@ def _step_layers(doc: _DocInfo, shown=None) -> list[tuple[int, bool]]:
     return [(s.xref, s is shown) for s in doc.steps]
 
 
-def _diff_plane(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """rows×W uint8: the largest per-plate change between two subtractive renders (rows×W×n)."""
-    return np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=-1).astype(np.uint8)
+def _step_diff(step_inks: Sequence[str], step_raw: np.ndarray, base_inks: Sequence[str],
+               base_raw: np.ndarray) -> np.ndarray:
+    """rows×W uint8: the largest change of any plate between a render with one step group shown
+    (``step_raw``, rows×W×len(step_inks)) and one with none (``base_raw``), plates matched by name
+    (Ghostscript writes only the plates a render paints; a plate in one render only counts whole)."""
+    out = np.zeros(base_raw.shape[:2], np.int16)
+    index = {n: i for i, n in enumerate(base_inks)}
+    for j, name in enumerate(step_inks):
+        step = step_raw[..., j].astype(np.int16)
+        out = np.maximum(out, np.abs(step - base_raw[..., index[name]]) if name in index else step)
+    for name in set(base_inks) - set(step_inks):
+        out = np.maximum(out, base_raw[..., index[name]])
+    return out.astype(np.uint8)
+
+
+def _step_plane(step, raster, base: list[tuple[str, np.ndarray]], samples: bool):
+    """ISO 19593 step group ``step`` on one page as a ``TechnicalPlane`` (None when it draws nothing
+    there): ``raster`` (the page drawn with that group alone shown) minus ``base`` (the uint8 planes
+    drawn with none shown), by ``_step_diff``, in bands."""
+    from inkproof.separations import TechnicalPlane
+
+    h, w = raster.shape
+    plane = np.zeros((h, w), np.uint8)
+    names = [n for n, _ in base]
+    rows = _rows_per_band(raster.strip_rows, w, _SCAN_PX)
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        plane[r0:r1] = _step_diff(raster.inks, raster.rows(r0, r1), names,
+                                  np.stack([c[r0:r1] for _, c in base], axis=-1))
+    if not plane.any():
+        return None
+    return TechnicalPlane(step.label, plane if samples else _coverage_u8(plane), step.cls, "iso19593")
 
 
 def _mupdf_step_planes(worker: _MupdfWorker, info: _PageInfo, doc: _DocInfo, dpi: float, path: Path,
                        base: list[tuple[str, np.ndarray]], notes: list[str], samples: bool) -> list:
-    """Each ISO 19593 step group's content on the page as a ``TechnicalPlane``: the page drawn with
-    that group alone shown, minus ``base`` (the uint8 planes drawn with none shown), the largest
-    change over the plates. Steps that change nothing on this page are left out."""
-    from inkproof.separations import TechnicalPlane
-
+    """Each ISO 19593 step group's content on the page (``_step_plane``), drawn by MuPDF with that
+    group alone shown. Steps that change nothing on this page are left out."""
     out = []
-    base_stack = np.stack([c for _, c in base], axis=-1)
     for step in doc.steps:
         raster = _MupdfRaster(worker, info, dpi, path, notes, layers=_step_layers(doc, step))
         try:
-            plane = np.zeros(raster.shape, np.uint8)
-            h, w = raster.shape
-            rows = _rows_per_band(raster.strip_rows, w, _SCAN_PX)
-            for r0 in range(0, h, rows):
-                r1 = min(h, r0 + rows)
-                plane[r0:r1] = _diff_plane(raster.rows(r0, r1), base_stack[r0:r1])
+            plane = _step_plane(step, raster, base, samples)
         finally:
             raster.close()
-        if plane.any():
-            out.append(TechnicalPlane(step.label, plane if samples else _coverage_u8(plane), step.cls, "iso19593"))
+        if plane is not None:
+            out.append(plane)
     return out
 
 
@@ -1007,7 +1027,7 @@ class _GsRun:
     folder that ``close`` deletes. Always ``-dSAFER``, bounded by ``timeout`` seconds."""
 
     def __init__(self, path: Path, doc: _DocInfo, dpi: float, timeout: float, *, streamed: bool = False,
-                 registration: bool = False):
+                 registration: bool = False, shown=None):
         exe = _gs_executable()
         self.version = gs_version() or "Ghostscript"
         self.path, self.dpi = path, dpi
@@ -1021,7 +1041,7 @@ class _GsRun:
         out.mkdir(mode=0o700)
         self.folder = out
         try:
-            source = (_prepared_copy(path, doc, Path(self._tmp.name), registration)
+            source = (_prepared_copy(path, doc, Path(self._tmp.name), registration, shown)
                       if doc.steps or registration else path.resolve())
         except BaseException:
             self.close()
@@ -1044,10 +1064,6 @@ class _GsRun:
         return (f"rasterised by {self.version} tiffsep at {self.dpi:g} dpi: CMYK + spot separations, "
                 "-dOverprint=/enable")
 
-    def step_notes(self, doc: _DocInfo) -> list[str]:
-        """What the gs engine does with ISO 19593 steps: hidden, listed, not drawn."""
-        return [f"ISO 19593 step {s.label!r} ({s.cls.kind}, {s.cls.role}): hidden, not inked (its lines are "
-                "drawn with --pdf-engine mupdf)" for s in doc.steps]
 
     def raster(self, info: _PageInfo, notes: list[str]) -> "_GsRaster":
         """The plates Ghostscript wrote for ``info``'s page, cut to its shown window."""
@@ -1076,23 +1092,23 @@ class _GsRun:
             self._tmp = None
 
 
-def _prepared_copy(path: Path, doc: _DocInfo, folder: Path, registration: bool) -> Path:
+def _prepared_copy(path: Path, doc: _DocInfo, folder: Path, registration: bool, shown=None) -> Path:
     """A copy of the PDF in ``folder`` whose default optional-content configuration (``/OCProperties
-    /D``, ISO 32000-1 §8.11.4.3) has every ISO 19593 step group OFF and the other groups as they were,
-    and (``registration``) ``/All`` renamed to a plate of its own: what Ghostscript renders (the
-    MuPDF worker switches layers and renames in memory instead)."""
+    /D``, ISO 32000-1 §8.11.4.3) has every ISO 19593 step group OFF but ``shown`` (a step, ON) and
+    the other groups as they were, and (``registration``) ``/All`` renamed to a plate of its own:
+    what Ghostscript renders (the MuPDF worker switches layers and renames in memory instead)."""
     import pymupdf
 
     from inkproof.io._mupdf_worker import rename_registration
 
-    steps = {s.xref for s in doc.steps}
+    steps = {s.xref for s in doc.steps if s is not shown}
     with _quiet_mupdf():
         try:
             pdoc = pymupdf.open(str(path))
             if steps:
                 ocgs = pdoc.get_ocgs()
-                pdoc.set_layer(-1, on=[x for x, v in ocgs.items() if v["on"] and x not in steps],
-                               off=[x for x, v in ocgs.items() if not v["on"] or x in steps])
+                on = [x for x, v in ocgs.items() if (v["on"] and x not in steps) or (shown and x == shown.xref)]
+                pdoc.set_layer(-1, on=on, off=[x for x in ocgs if x not in on])
             if registration:
                 rename_registration(pdoc)
             out = folder / "steps-hidden.pdf"
@@ -1195,17 +1211,28 @@ class _GsRaster:
 def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float,
                samples: bool = False, registration: bool = False) -> list[Job] | list[PdfPageSamples]:
     jobs: dict[int, Job | PdfPageSamples] = {}
-    run = _GsRun(path, doc, dpi, timeout, registration=registration)
+    runs = [_GsRun(path, doc, dpi, timeout, registration=registration)]
     try:
+        # one more Ghostscript run per ISO 19593 step group: the pages with that group alone shown
+        runs += [_GsRun(path, doc, dpi, timeout, registration=registration, shown=step) for step in doc.steps]
+        run = runs[0]
         for info in run.order:
             notes: list[str] = []
             raster = run.raster(info, notes)
-            planes = _whole_planes(raster, samples)
+            planes = _whole_planes(raster, samples or bool(doc.steps))  # steps: compared as samples
             raster.close()
-            notes += run.step_notes(doc)
-            jobs[info.number] = _finish(planes, info, doc, dpi, path, run.engine_note(), notes, box)
+            steps = []
+            for step, step_run in zip(doc.steps, runs[1:]):
+                step_raster = step_run.raster(info, [])
+                plane = _step_plane(step, step_raster, planes, samples)
+                step_raster.close()
+                steps += [plane] if plane is not None else []
+            if doc.steps and not samples:
+                planes = [(n, _coverage_u8(c)) for n, c in planes]
+            jobs[info.number] = _finish(planes, info, doc, dpi, path, run.engine_note(), notes, box, steps)
     finally:
-        run.close()
+        for r in runs:
+            r.close()
     return [jobs[p.number] for p in doc.pages]
 
 
@@ -1292,7 +1319,8 @@ class PdfPageBands:
         for r0 in range(0, h, rows):
             raw = self._raster.rows(r0, min(h, r0 + rows), None if self._steps else self._channels)
             if self._steps:  # each drawn step's content: that group shown, minus none shown
-                planes = [_diff_plane(r.rows(r0, min(h, r0 + rows)), raw) for _, r in self._steps]
+                planes = [_step_diff(r.inks, r.rows(r0, min(h, r0 + rows)), self._raster.inks, raw)
+                          for _, r in self._steps]
                 raw = np.concatenate([raw[..., self._channels], np.stack(planes, axis=-1)], axis=-1)
             self.warnings += [w for w in _warning_notes(self._raster.take_warnings()) if w not in self.warnings]
             yield r0, raw
@@ -1331,13 +1359,21 @@ def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, 
     info = doc.pages[0]
     notes: list[str] = []
     if engine == "gs":
-        run = _GsRun(path, doc, dpi, float(timeout), streamed=True)
+        runs = [_GsRun(path, doc, dpi, float(timeout), streamed=True)]
+
+        def close_runs():
+            for r in runs:
+                r.close()
         try:
-            raster = run.raster(info, notes)
-            notes += run.step_notes(doc)
-            return PdfPageBands(raster, info, doc, dpi, box, path, run.engine_note(), notes, run.close)
+            raster = runs[0].raster(info, notes)
+            steps = []
+            for step in (s for s in doc.steps if s.cls.drawn):  # a run each: the page with it alone shown
+                runs.append(_GsRun(path, doc, dpi, float(timeout), streamed=True, shown=step))
+                steps.append((step, runs[-1].raster(info, [])))
+            return PdfPageBands(raster, info, doc, dpi, box, path, runs[0].engine_note(), notes, close_runs,
+                                steps)
         except BaseException:
-            run.close()
+            close_runs()
             raise
     extra: list[_MupdfWorker] = []
 
