@@ -132,7 +132,8 @@ def proof(job_path: str, output: str, opts: dict, *, stdout, stderr=None,
         print(f"inkproof: warning: {job_path}: {warning}", file=stderr or sys.stderr)
     h, w = done.shape
     bands = "" if done.bands is None else f" in {done.bands} band{'' if done.bands == 1 else 's'}"
-    print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
+    not_inked = f"not inked {', '.join(done.not_inked)}, " if done.not_inked else ""  # docs/separations.md
+    print(f"{output}: {w}×{h} px{bands}, inks {', '.join(done.names)}, {not_inked}"
           f"metallic {100 * done.metallic_fraction:.1f} % of the page, eye "
           f"({', '.join(f'{v:.0f}' for v in done.eye_mm)}) mm [{done.eye_source}]", file=stdout)
     return ExitStatus.OK
@@ -152,6 +153,8 @@ class PageProof:
     eye_mm: tuple[float, float, float]
     eye_source: str
     warnings: tuple[str, ...] = ()
+    #: technical and finishing planes of the job, not inked (``inkproof.separations``)
+    not_inked: tuple[str, ...] = ()
 
 
 def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None,
@@ -196,14 +199,15 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
                     # drawing the bands may warn too (after the settings were written): stderr only
                     warnings += [w for w in getattr(source, "band_warnings", ()) if w not in warnings]
                 return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
-                                 setup.eye_mm, setup.eye_source, tuple(warnings))
+                                 setup.eye_mm, setup.eye_source, tuple(warnings),
+                                 tuple(c.name for c, _ in source.not_inked))
     job, static, setup = _whole_page(job_path, opts)
     warnings = _reader_warnings(job.notes)
     if warnings:
         extra["warnings"] = warnings
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
-                     setup.eye_mm, setup.eye_source, tuple(warnings))
+                     setup.eye_mm, setup.eye_source, tuple(warnings), tuple(t.name for t in job.not_inked))
 
 
 #: Largest page (px) ``--stream auto`` proofs whole for the bloom (a spatial filter needs the whole

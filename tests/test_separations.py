@@ -135,7 +135,7 @@ def test_die_line_is_drawn_over_the_proof_and_gone_with_no_marks(die_tiff, tmp_p
     for target, extra in ((marked, ()), (plain, ("--no-marks",))):
         code, out, err = run("proof", die_tiff, "-o", target, "--env", "studio", "--stream", stream, *extra)
         assert code == ExitStatus.OK, err
-        assert "inks Cyan, Magenta, Yellow, Black, Gold, metallic" in out
+        assert "inks Cyan, Magenta, Yellow, Black, Gold, not inked Die Cut, metallic" in out
     a, b = rgb(marked), rgb(plain)
     line = np.zeros((H, W), bool)
     line[LINE] = True
