@@ -169,9 +169,10 @@ def test_no_marks_proof_equals_the_job_without_the_die_line(die_tiff, tmp_path):
 
 
 def write_pdf(path: Path, content: str, *, ocgs=(), colorspaces: dict | None = None,
-              media=(0, 0, 200, 150)) -> Path:
+              media=(0, 0, 200, 150), state: str = "ON") -> Path:
     """One page painting ``content``; ``ocgs``: (resource name, /Name, GTS group, GTS type) each an
-    optional-content group listed in /OCProperties (ON by default) and in the page's /Properties."""
+    optional-content group listed in /OCProperties (``state`` ON or OFF by default) and in the page's
+    /Properties."""
     objs = ["<< /Type /Catalog /Pages 2 0 R {ocp} >>", "<< /Type /Pages /Kids [3 0 R] /Count 1 >>", None, None]
     refs = []
     for res, label, group, step_type in ocgs:
@@ -179,7 +180,7 @@ def write_pdf(path: Path, content: str, *, ocgs=(), colorspaces: dict | None = N
         objs.append(f"<< /Type /OCG /Name ({label}) /GTS_Metadata << {meta} >> >>")
         refs.append((res, len(objs)))
     arr = " ".join(f"{n} 0 R" for _, n in refs)
-    objs[0] = objs[0].format(ocp=f"/OCProperties << /OCGs [{arr}] /D << /ON [{arr}] /Order [{arr}] >> >>"
+    objs[0] = objs[0].format(ocp=f"/OCProperties << /OCGs [{arr}] /D << /{state} [{arr}] /Order [{arr}] >> >>"
                              if refs else "")
     cs = "".join(f"/{k} {v} " for k, v in (colorspaces or {}).items())
     props = "".join(f"/{res} {n} 0 R " for res, n in refs)
@@ -254,6 +255,23 @@ def test_step_groups_and_varnish_are_not_inked(carton, engine):
     cut = job.technical[0].coverage
     assert cut.max() == 1.0 and not (cut > 0)[~_cut_mask(cut.shape)].any()
     assert any("'Die line (Structural/Cutting)' is a technical plane (cutting" in n for n in job.notes)
+
+
+@pytest.mark.parametrize("engine", ["mupdf", "gs"])
+def test_step_groups_off_by_default_are_still_read_as_planes(tmp_path, engine):
+    """Tools often write the step groups OFF in the default configuration (viewers then hide them):
+    the ink proof is the same, and each group is still read as its plane."""
+    die_only = STEPS.splitlines()[0] + "\n"  # one group alone: the case of a file with a die line only
+    off = write_pdf(tmp_path / "off.pdf", ART + die_only, ocgs=OCGS[:1], colorspaces=SPACES, state="OFF")
+    on = write_pdf(tmp_path / "on.pdf", ART + die_only, ocgs=OCGS[:1], colorspaces=SPACES)
+    job = read_job(off, dpi=DPI, pdf_engine=engine)
+    ref = read_job(on, dpi=DPI, pdf_engine=engine)
+    assert job.names == ref.names and [t.name for t in ref.technical] == ["Die line (Structural/Cutting)"]
+    for name in job.names:
+        np.testing.assert_array_equal(job.coverage(name), ref.coverage(name), err_msg=name)
+    assert [t.name for t in job.technical] == [t.name for t in ref.technical]
+    for a, b in zip(job.technical, ref.technical):
+        np.testing.assert_array_equal(a.coverage, b.coverage, err_msg=a.name)
 
 
 def test_step_planes_agree_between_engines_whole_and_banded(carton):

@@ -1105,7 +1105,7 @@ def _prepared_copy(path: Path, doc: _DocInfo, folder: Path, registration: bool, 
     with _quiet_mupdf():
         try:
             pdoc = pymupdf.open(str(path))
-            if steps:
+            if doc.steps:  # (a step shown alone is switched ON even when the file has it OFF)
                 ocgs = pdoc.get_ocgs()
                 on = [x for x, v in ocgs.items() if (v["on"] and x not in steps) or (shown and x == shown.xref)]
                 pdoc.set_layer(-1, on=on, off=[x for x in ocgs if x not in on])
