@@ -197,7 +197,8 @@ def proof(job_path: str, output: str, opts: dict, *, stdout, stderr=None,
             print(f"inkproof: note: {job_path}: {note}", file=stderr or sys.stderr)
         h, w = done.shape
         bands = "" if done.bands is None else f" in {done.bands} band{'' if done.bands == 1 else 's'}"
-        print(f"{target}: {w}×{h} px{bands}, inks {', '.join(done.names)}, "
+        not_inked = f"not inked {', '.join(done.not_inked)}, " if done.not_inked else ""  # docs/separations.md
+        print(f"{target}: {w}×{h} px{bands}, inks {', '.join(done.names)}, {not_inked}"
               f"metallic {100 * done.metallic_fraction:.1f} % of the page, eye "
               f"({', '.join(f'{v:.0f}' for v in done.eye_mm)}) mm [{done.eye_source}]", file=stdout)
     return ExitStatus.OK
@@ -219,6 +220,8 @@ class PageProof:
     warnings: tuple[str, ...] = ()
     ink_sources: dict = field(default_factory=dict)  # separation → Ink.source (library, file alternate …)
     ink_notes: tuple[str, ...] = ()  # what the proof says about its inks (Ink.note)
+    #: technical and finishing planes of the job, not inked (``inkproof.separations``)
+    not_inked: tuple[str, ...] = ()
 
 
 def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: dict | None = None,
@@ -270,7 +273,8 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
                     warnings += [w for w in getattr(source, "band_warnings", ()) if w not in warnings]
                 return PageProof(result.shape, tuple(result.names), result.metallic_fraction, result.bands,
                                  setup.eye_mm, setup.eye_source, tuple(warnings),
-                                 *_ink_sources(result.settings))
+                                 *_ink_sources(result.settings),
+                                 not_inked=tuple(c.name for c, _ in source.not_inked))
     job, static, setup = _whole_page(job_path, opts)
     warnings = _reader_warnings(job.notes)
     if warnings:
@@ -278,7 +282,8 @@ def proof_page(job_path: str | Path, output: str | Path, opts: dict, *, extra: d
     extra.update(_rgb_input(job.notes))
     render_to_file(static, setup, output, bits=int(opts["bits"]), extra=extra)
     return PageProof(job.shape, tuple(job.names), static.gloss.coverage_fraction(), None,
-                     setup.eye_mm, setup.eye_source, tuple(warnings), *_ink_sources(static.provenance))
+                     setup.eye_mm, setup.eye_source, tuple(warnings), *_ink_sources(static.provenance),
+                     not_inked=tuple(t.name for t in job.not_inked))
 
 
 def _ink_sources(provenance: dict) -> tuple[dict[str, str], tuple[str, ...]]:
@@ -402,7 +407,7 @@ def render_settings(opts: dict):
     return render.RenderSettings(press=str(opts["press"]), intent=opts["intent"], display=opts["display"],
                                  clamp=opts["clamp"], view_model=opts["view_model"],
                                  precision=opts["precision"], bloom=bloom_strength(opts["bloom"]),
-                                 ink_files=tuple(str(p) for p in opts["inks"] or ()),
+                                 marks=bool(opts.get("marks", True)), ink_files=tuple(str(p) for p in opts["inks"] or ()),
                                  metallic=tuple(opts.get("metallic") or ()))
 
 

@@ -77,6 +77,7 @@ import numpy as np
 
 from inkproof.errors import DeviceError, InputError
 from inkproof.job import MM_PER_INCH, PROCESS_INKS, Job, Separation, SpotHint
+from inkproof.separations import classify_name, not_inked_note, split_planes
 
 __all__ = [
     "DEFAULT_DPI",
@@ -326,6 +327,8 @@ class _DocInfo:
     icc_profile: bytes | None
     icc_description: str | None
     notes: tuple[str, ...]
+    #: ISO 19593-1 processing-step groups (``inkproof.io.procsteps``): hidden in the ink proof
+    steps: tuple = ()
 
 
 def _rect(r) -> _Rect:
@@ -473,6 +476,8 @@ def _read_structure(path: Path, pages, box: Box) -> _DocInfo:
                 except InputError as e:
                     raise InputError(str(e), path) from None
             icc, description = _output_intent(mupdf, pdf, path, notes)
+            from inkproof.io.procsteps import read_steps
+            steps = read_steps(mupdf, pdf)
         except InputError:
             raise
         except _mupdf_errors() as e:
@@ -481,7 +486,7 @@ def _read_structure(path: Path, pages, box: Box) -> _DocInfo:
             notes.append(f"{WARNING_PREFIX}the PDF is damaged (its cross-reference table was rebuilt by "
                          "MuPDF): objects may be missing")
     notes.extend(_warning_notes(warnings))
-    return _DocInfo(n_pages, tuple(infos), icc, description, tuple(notes))
+    return _DocInfo(n_pages, tuple(infos), icc, description, tuple(notes), steps)
 
 
 def pdf_page_count(path: str | Path) -> int:
@@ -780,6 +785,9 @@ class PdfPageSamples:
     icc_profile: bytes | None = None
     icc_description: str | None = None
     notes: tuple[str, ...] = ()
+    #: technical and finishing planes as ``Job.technical`` / ``Job.finishes``, their uint8 samples
+    technical: tuple = ()
+    finishes: tuple = ()
     #: spot name → its alternate colour (``Separation.hint`` of ``job()``)
     hints: dict = field(default_factory=dict)
 
@@ -789,36 +797,49 @@ class PdfPageSamples:
         return self.samples[0].shape
 
     @property
+    def not_inked(self) -> tuple:
+        return self.technical + self.finishes
+
+    @property
     def size_mm(self) -> tuple[float, float]:
         """(width, height) in millimetres, as ``Job.size_mm``."""
         h, w = self.shape
         return (w * MM_PER_INCH / self.dpi[0], h * MM_PER_INCH / self.dpi[1])
 
     def job(self) -> Job:
-        return Job(tuple(Separation(n, _coverage_u8(v), self.hints.get(n)) for n, v in zip(self.names, self.samples)),
-                   self.dpi,
-                   self.source, self.icc_profile, self.icc_description, self.notes)
+        def floats(planes):
+            return tuple(replace(t, coverage=_coverage_u8(t.coverage)) for t in planes)
+        return Job(tuple(Separation(n, _coverage_u8(v), self.hints.get(n)) for n, v in zip(self.names, self.samples)), self.dpi,
+                   self.source, self.icc_profile, self.icc_description, self.notes, floats(self.technical),
+                   floats(self.finishes))
 
 
 def _finish(planes: list[tuple[str, np.ndarray]], page: _PageInfo, doc: _DocInfo, dpi: float,
-            path: Path, engine_note: str, notes: list[str], box: Box) -> Job | PdfPageSamples:
+            path: Path, engine_note: str, notes: list[str], box: Box, steps=()) -> Job | PdfPageSamples:
     """Plates → Job (float32 planes) or PdfPageSamples (uint8 planes): process inks first (all
-    four, always), then the painted spots."""
+    four, always), then the painted spots; technical and finishing plates (``inkproof.separations``)
+    and the ISO 19593 ``steps`` (``TechnicalPlane`` planes of the same dtype) go to ``technical`` and
+    ``finishes``."""
+    shape, dtype = next(iter((c.shape, c.dtype) for _, c in planes))
+    planes, not_inked = split_planes(planes)  # technical and finishing plates are no inks (separations.py)
+    not_inked = [t for t in not_inked if t.coverage.any()] + list(steps)
     process = {n: c for n, c in planes if n in PROCESS_INKS}
     spots = [(n, c) for n, c in planes if n not in PROCESS_INKS]
-    shape, dtype = next(iter((c.shape, c.dtype) for _, c in planes))
     plates = [(n, process.get(n, np.zeros(shape, dtype))) for n in PROCESS_INKS]
     painted, unpainted = [], []
     for name, coverage in spots:
         (painted if coverage.any() else unpainted).append((name, coverage))
     plates += painted
     page_notes = _page_notes(page, doc, box, engine_note, notes, [n for n, _ in painted], [n for n, _ in unpainted])
+    page_notes += tuple(not_inked_note(t.name, t.cls) for t in not_inked)
+    technical = tuple(t for t in not_inked if t.cls.kind == "technical")
+    finishes = tuple(t for t in not_inked if t.cls.kind == "finishing")
     hints = _hints(page, [n for n, _ in painted])
     if dtype == np.uint8:
         return PdfPageSamples(tuple(n for n, _ in plates), tuple(c for _, c in plates), (dpi, dpi), path,
-                              doc.icc_profile, doc.icc_description, page_notes, hints)
-    return Job(tuple(Separation(n, c, hints.get(n)) for n, c in plates), (dpi, dpi), path, doc.icc_profile,
-               doc.icc_description, page_notes)
+                              doc.icc_profile, doc.icc_description, page_notes, technical, finishes, hints)
+    return Job(tuple(Separation(n, c, hints.get(n)) for n, c in plates), (dpi, dpi), path, doc.icc_profile, doc.icc_description,
+               page_notes, technical, finishes)
 
 
 def _hints(page: _PageInfo, painted: Sequence[str]) -> dict[str, SpotHint]:
@@ -1010,7 +1031,7 @@ class _MupdfRaster:
     """
 
     def __init__(self, worker: _MupdfWorker, info: _PageInfo, dpi: float, path: Path, notes: list[str], *,
-                 streamed: bool = False):
+                 streamed: bool = False, layers: Sequence[tuple[int, bool]] = ()):
         self._worker = worker
         self.number = info.number
         self.strip_rows = MUPDF_STRIP_ROWS
@@ -1022,7 +1043,10 @@ class _MupdfRaster:
         self._path = path
         ctm = [scale, 0.0, 0.0, scale, -info.media.x0 * scale, -info.media.y0 * scale]
         worker.start_page(info.number)
-        reply, _ = worker.request({"op": "page", "page": info.number, "ctm": ctm, "window": list(self.window)})
+        request = {"op": "page", "page": info.number, "ctm": ctm, "window": list(self.window)}
+        if layers:  # optional-content groups shown or hidden (ISO 19593 steps: _step_layers)
+            request["layers"] = [[int(i), bool(on)] for i, on in layers]
+        reply, _ = worker.request(request)
         names = [_ink_name(bytes.fromhex(n), notes) for n in reply["inks"]]
         self.inks = PROCESS_INKS + tuple(names)
         self._warnings = list(reply["warnings"])
@@ -1063,18 +1087,76 @@ def _warning_notes(warnings: Sequence[str], engine: str = "MuPDF") -> list[str]:
     return out
 
 
+def _step_layers(doc: _DocInfo, shown=None) -> list[tuple[int, bool]]:
+    """The layer switches of a render: every ISO 19593 step group hidden, but ``shown`` (a step)."""
+    return [(s.xref, s is shown) for s in doc.steps]
+
+
+def _step_diff(step_inks: Sequence[str], step_raw: np.ndarray, base_inks: Sequence[str],
+               base_raw: np.ndarray) -> np.ndarray:
+    """rows×W uint8: the largest change of any plate between a render with one step group shown
+    (``step_raw``, rows×W×len(step_inks)) and one with none (``base_raw``), plates matched by name
+    (Ghostscript writes only the plates a render paints; a plate in one render only counts whole)."""
+    out = np.zeros(base_raw.shape[:2], np.int16)
+    index = {n: i for i, n in enumerate(base_inks)}
+    for j, name in enumerate(step_inks):
+        step = step_raw[..., j].astype(np.int16)
+        out = np.maximum(out, np.abs(step - base_raw[..., index[name]]) if name in index else step)
+    for name in set(base_inks) - set(step_inks):
+        out = np.maximum(out, base_raw[..., index[name]])
+    return out.astype(np.uint8)
+
+
+def _step_plane(step, raster, base: list[tuple[str, np.ndarray]], samples: bool):
+    """ISO 19593 step group ``step`` on one page as a ``TechnicalPlane`` (None when it draws nothing
+    there): ``raster`` (the page drawn with that group alone shown) minus ``base`` (the uint8 planes
+    drawn with none shown), by ``_step_diff``, in bands."""
+    from inkproof.separations import TechnicalPlane
+
+    h, w = raster.shape
+    plane = np.zeros((h, w), np.uint8)
+    names = [n for n, _ in base]
+    rows = _rows_per_band(raster.strip_rows, w, _SCAN_PX)
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        plane[r0:r1] = _step_diff(raster.inks, raster.rows(r0, r1), names,
+                                  np.stack([c[r0:r1] for _, c in base], axis=-1))
+    if not plane.any():
+        return None
+    return TechnicalPlane(step.label, plane if samples else _coverage_u8(plane), step.cls, "iso19593")
+
+
+def _mupdf_step_planes(worker: _MupdfWorker, info: _PageInfo, doc: _DocInfo, dpi: float, path: Path,
+                       base: list[tuple[str, np.ndarray]], notes: list[str], samples: bool) -> list:
+    """Each ISO 19593 step group's content on the page (``_step_plane``), drawn by MuPDF with that
+    group alone shown. Steps that change nothing on this page are left out."""
+    out = []
+    for step in doc.steps:
+        raster = _MupdfRaster(worker, info, dpi, path, notes, layers=_step_layers(doc, step))
+        try:
+            plane = _step_plane(step, raster, base, samples)
+        finally:
+            raster.close()
+        if plane is not None:
+            out.append(plane)
+    return out
+
+
 def _render_mupdf(worker: _MupdfWorker, path: Path, doc: _DocInfo, dpi: float, box: Box,
                   samples: bool = False) -> list[Job] | list[PdfPageSamples]:
     jobs = []
     for info in doc.pages:
         notes: list[str] = []
-        raster = _MupdfRaster(worker, info, dpi, path, notes)
+        raster = _MupdfRaster(worker, info, dpi, path, notes, layers=_step_layers(doc))
         try:
-            planes = _whole_planes(raster, samples)
+            planes = _whole_planes(raster, samples or bool(doc.steps))  # steps: compared as samples
             notes += _warning_notes(raster.take_warnings())
         finally:
             raster.close()
-        jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box))
+        steps = _mupdf_step_planes(worker, info, doc, dpi, path, planes, notes, samples) if doc.steps else []
+        if doc.steps and not samples:
+            planes = [(n, _coverage_u8(c)) for n, c in planes]
+        jobs.append(_finish(planes, info, doc, dpi, path, _mupdf_engine_note(dpi), notes, box, steps))
     return jobs
 
 
@@ -1179,7 +1261,8 @@ class _GsRun:
     """One Ghostscript ``tiffsep`` run over the selected pages, its plates in a private temporary
     folder that ``close`` deletes. Always ``-dSAFER``, bounded by ``timeout`` seconds."""
 
-    def __init__(self, path: Path, doc: _DocInfo, dpi: float, timeout: float, *, streamed: bool = False):
+    def __init__(self, path: Path, doc: _DocInfo, dpi: float, timeout: float, *, streamed: bool = False,
+                 registration: bool = False, shown=None):
         exe = _gs_executable()
         self.version = gs_version() or "Ghostscript"
         self.path, self.dpi = path, dpi
@@ -1192,10 +1275,16 @@ class _GsRun:
         out = Path(self._tmp.name) / "plates"
         out.mkdir(mode=0o700)
         self.folder = out
+        try:
+            source = (_prepared_copy(path, doc, Path(self._tmp.name), registration, shown)
+                      if doc.steps or registration else path.resolve())
+        except BaseException:
+            self.close()
+            raise
         args = ["-sDEVICE=tiffsep", f"-r{float(dpi)!r}", "-dOverprint=/enable", "-dPrintSpotCMYK=true",
                 f"-dMaxSpots={GS_MAX_SPOTS}",
                 "-sCompression=lzw", "-sPageList=" + ",".join(str(p.number) for p in self.order),
-                f"-sOutputFile={out / 'p%d.tif'}", "-f", str(path.resolve())]
+                f"-sOutputFile={out / 'p%d.tif'}", "-f", str(source)]
         try:
             run = _run_gs(exe, args, Path(self._tmp.name), timeout, path)
         except BaseException:
@@ -1213,6 +1302,7 @@ class _GsRun:
     def engine_note(self) -> str:
         return (f"rasterised by {self.version} tiffsep at {self.dpi:g} dpi: CMYK + spot separations, "
                 "-dOverprint=/enable")
+
 
     def raster(self, info: _PageInfo, notes: list[str]) -> "_GsRaster":
         """The plates Ghostscript wrote for ``info``'s page, cut to its shown window."""
@@ -1239,6 +1329,33 @@ class _GsRun:
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
+
+
+def _prepared_copy(path: Path, doc: _DocInfo, folder: Path, registration: bool, shown=None) -> Path:
+    """A copy of the PDF in ``folder`` whose default optional-content configuration (``/OCProperties
+    /D``, ISO 32000-1 §8.11.4.3) has every ISO 19593 step group OFF but ``shown`` (a step, ON) and
+    the other groups as they were, and (``registration``) ``/All`` renamed to a plate of its own:
+    what Ghostscript renders (the MuPDF worker switches layers and renames in memory instead)."""
+    import pymupdf
+
+    from inkproof.io._mupdf_worker import rename_registration
+
+    steps = {s.xref for s in doc.steps if s is not shown}
+    with _quiet_mupdf():
+        try:
+            pdoc = pymupdf.open(str(path))
+            if doc.steps:  # (a step shown alone is switched ON even when the file has it OFF)
+                ocgs = pdoc.get_ocgs()
+                on = [x for x, v in ocgs.items() if (v["on"] and x not in steps) or (shown and x == shown.xref)]
+                pdoc.set_layer(-1, on=on, off=[x for x in ocgs if x not in on])
+            if registration:
+                rename_registration(pdoc)
+            out = folder / "steps-hidden.pdf"
+            pdoc.save(str(out))
+            pdoc.close()
+        except (*_mupdf_errors(), ValueError, RuntimeError) as e:
+            raise InputError(f"cannot prepare the PDF for Ghostscript ({_mupdf_message(e)})", path) from None
+    return out
 
 
 class _GsRaster:
@@ -1331,18 +1448,30 @@ class _GsRaster:
 
 
 def _render_gs(path: Path, doc: _DocInfo, dpi: float, box: Box, timeout: float,
-               samples: bool = False) -> list[Job] | list[PdfPageSamples]:
+               samples: bool = False, registration: bool = False) -> list[Job] | list[PdfPageSamples]:
     jobs: dict[int, Job | PdfPageSamples] = {}
-    run = _GsRun(path, doc, dpi, timeout)
+    runs = [_GsRun(path, doc, dpi, timeout, registration=registration)]
     try:
+        # one more Ghostscript run per ISO 19593 step group: the pages with that group alone shown
+        runs += [_GsRun(path, doc, dpi, timeout, registration=registration, shown=step) for step in doc.steps]
+        run = runs[0]
         for info in run.order:
             notes: list[str] = []
             raster = run.raster(info, notes)
-            planes = _whole_planes(raster, samples)
+            planes = _whole_planes(raster, samples or bool(doc.steps))  # steps: compared as samples
             raster.close()
-            jobs[info.number] = _finish(planes, info, doc, dpi, path, run.engine_note(), notes, box)
+            steps = []
+            for step, step_run in zip(doc.steps, runs[1:]):
+                step_raster = step_run.raster(info, [])
+                plane = _step_plane(step, step_raster, planes, samples)
+                step_raster.close()
+                steps += [plane] if plane is not None else []
+            if doc.steps and not samples:
+                planes = [(n, _coverage_u8(c)) for n, c in planes]
+            jobs[info.number] = _finish(planes, info, doc, dpi, path, run.engine_note(), notes, box, steps)
     finally:
-        run.close()
+        for r in runs:
+            r.close()
     return [jobs[p.number] for p in doc.pages]
 
 
@@ -1369,8 +1498,10 @@ class PdfPageBands:
     """
 
     def __init__(self, raster, info: _PageInfo, doc: _DocInfo, dpi: float, box: Box, path: Path,
-                 engine_note: str, notes: list[str], on_close):
+                 engine_note: str, notes: list[str], on_close, steps: Sequence = ()):
         self._raster, self._on_close = raster, on_close
+        #: (ProcStep, raster of the page with that step group alone shown): drawn step lines
+        self._steps = list(steps)
         #: the private folder holding Ghostscript's plates until ``close`` (None for MuPDF)
         self.scratch: Path | None = getattr(raster, "folder", None)
         self.path = path
@@ -1379,14 +1510,25 @@ class PdfPageBands:
         self.dpi = (dpi, dpi)
         self.strip_rows = raster.strip_rows
         self.icc_profile, self.icc_description = doc.icc_profile, doc.icc_description
-        spots = [i for i, n in enumerate(raster.inks) if n not in PROCESS_INKS]
-        printed = self._printed(spots)
+        classes = {i: classify_name(n) for i, n in enumerate(raster.inks) if n not in PROCESS_INKS}
+        spots = [i for i, c in classes.items() if c.inked]
+        printed = self._printed(list(classes))
         painted = [raster.inks[i] for i in spots if printed[i]]
         unpainted = [raster.inks[i] for i in spots if not printed[i]]
+        others = [i for i, c in classes.items() if not c.inked and printed[i]]
         self._channels = [raster.inks.index(n) for n in PROCESS_INKS] + [raster.inks.index(n) for n in painted]
         self.names = PROCESS_INKS + tuple(painted)
         self.hints = _hints(info, painted)
-        self.notes = _page_notes(info, doc, box, engine_note, notes, painted, unpainted)
+        #: technical and finishing plates (``inkproof.separations``), each (name, class, band channel):
+        #: their samples follow the inks' in every band, they are not in ``names``
+        self.not_inked = tuple((raster.inks[i], classes[i], len(self._channels) + k) for k, i in enumerate(others))
+        self._channels += others
+        first = len(self._channels)
+        self.not_inked += tuple((st.label, st.cls, first + k) for k, (st, _) in enumerate(self._steps))
+        self.notes = _page_notes(info, doc, box, engine_note, notes, painted, unpainted) \
+            + tuple(not_inked_note(n, c) for n, c, _ in self.not_inked) \
+            + tuple(f"ISO 19593 step {st.label!r} ({st.cls.kind}, {st.cls.role}): hidden, not inked"
+                    for st in doc.steps if st not in [x for x, _ in self._steps])
         #: what the engine warned about while drawing the bands, after ``notes`` were fixed (notes
         #: starting with ``WARNING_PREFIX``: the page may have lost objects)
         self.warnings: list[str] = []
@@ -1409,13 +1551,17 @@ class PdfPageBands:
         return _rows_per_band(self.strip_rows, self.shape[1], max_px)
 
     def bands(self, rows: int) -> Iterator[tuple[int, np.ndarray]]:
-        """(first row, uint8 samples rows × W × len(names)) per band, top to bottom; ``rows`` a
-        multiple of ``strip_rows``."""
+        """(first row, uint8 samples rows × W × (len(names) + len(not_inked))) per band, top to
+        bottom; ``rows`` a multiple of ``strip_rows``."""
         if rows < 1 or rows % self.strip_rows:
             raise ValueError(f"bands of {rows} rows: use a multiple of {self.strip_rows}")
         h = self.shape[0]
         for r0 in range(0, h, rows):
-            raw = self._raster.rows(r0, min(h, r0 + rows), self._channels)
+            raw = self._raster.rows(r0, min(h, r0 + rows), None if self._steps else self._channels)
+            if self._steps:  # each drawn step's content: that group shown, minus none shown
+                planes = [_step_diff(r.inks, r.rows(r0, min(h, r0 + rows)), self._raster.inks, raw)
+                          for _, r in self._steps]
+                raw = np.concatenate([raw[..., self._channels], np.stack(planes, axis=-1)], axis=-1)
             self.warnings += [w for w in _warning_notes(self._raster.take_warnings()) if w not in self.warnings]
             yield r0, raw
 
@@ -1458,18 +1604,37 @@ def open_pdf_page(path: str | Path, *, dpi: float = DEFAULT_DPI, page: int = 1, 
     info = doc.pages[0]
     notes: list[str] = []
     if engine == "gs":
-        run = _GsRun(path, doc, dpi, float(timeout), streamed=True)
+        runs = [_GsRun(path, doc, dpi, float(timeout), streamed=True)]
+
+        def close_runs():
+            for r in runs:
+                r.close()
         try:
-            raster = run.raster(info, notes)
-            return PdfPageBands(raster, info, doc, dpi, box, path, run.engine_note(), notes, run.close)
+            raster = runs[0].raster(info, notes)
+            steps = []
+            for step in (s for s in doc.steps if s.cls.drawn):  # a run each: the page with it alone shown
+                runs.append(_GsRun(path, doc, dpi, float(timeout), streamed=True, shown=step))
+                steps.append((step, runs[-1].raster(info, [])))
+            return PdfPageBands(raster, info, doc, dpi, box, path, runs[0].engine_note(), notes, close_runs,
+                                steps)
         except BaseException:
-            run.close()
+            close_runs()
             raise
+    extra: list[_MupdfWorker] = []
+
+    def close_all():
+        for w in [worker, *extra]:
+            w.close()
     try:
-        raster = _MupdfRaster(worker, info, dpi, path, notes, streamed=True)
-        bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, worker.close)
+        raster = _MupdfRaster(worker, info, dpi, path, notes, streamed=True, layers=_step_layers(doc))
+        steps = []
+        for step in (s for s in doc.steps if s.cls.drawn):  # one more worker each, drawn in step
+            extra.append(_MupdfWorker(path, float(timeout), float(memory_mb)))
+            steps.append((step, _MupdfRaster(extra[-1], info, dpi, path, notes, streamed=True,
+                                             layers=_step_layers(doc, step))))
+        bands = PdfPageBands(raster, info, doc, dpi, box, path, _mupdf_engine_note(dpi), notes, close_all, steps)
     except BaseException:
-        worker.close()
+        close_all()
         raise
     # as read_pdf notes them, from what is drawn so far (recording the page, the spot scan)
     bands.notes += tuple(_warning_notes(raster.take_warnings()))
@@ -1530,30 +1695,35 @@ def read_pdf(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | S
 
 def read_pdf_samples(path: str | Path, *, dpi: float = DEFAULT_DPI, pages: str | int | Sequence[int] | None = None,
                      engine: Engine = "mupdf", box: Box = "trim", timeout: float = PDF_TIMEOUT_S,
-                     memory_mb: float = MUPDF_MEMORY_MB) -> list[PdfPageSamples]:
+                     memory_mb: float = MUPDF_MEMORY_MB, registration_plate: bool = False) -> list[PdfPageSamples]:
     """``read_pdf`` with each plate kept as the engine's uint8 samples (``PdfPageSamples``; its
     ``job()`` is ``read_pdf``'s ``Job``): for checks that need no float coverage, at a quarter of
     the memory (a Letter page at 600 dpi: 34 MB a plate instead of 135 MB). Domain, notes and
-    errors as ``read_pdf``."""
-    return _read(path, dpi, pages, engine, box, timeout, memory_mb, samples=True)
+    errors as ``read_pdf``. ``registration_plate``: the registration colour ``/All`` paints a
+    technical plate of its own, ``REGISTRATION_PLATE``, instead of every plate (preflight: crop and
+    registration marks are no ink coverage)."""
+    return _read(path, dpi, pages, engine, box, timeout, memory_mb, samples=True, registration=registration_plate)
 
 
-def _read(path, dpi, pages, engine, box, timeout, memory_mb, *, samples: bool):
+def _read(path, dpi, pages, engine, box, timeout, memory_mb, *, samples: bool, registration: bool = False):
     path = Path(path)
     dpi = _check_options(path, engine, box, dpi)
     if engine == "gs":
-        return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout), samples)
+        return _render_gs(path, _read_structure(path, pages, box), dpi, box, float(timeout), samples, registration)
     worker = _MupdfWorker(path, float(timeout), float(memory_mb))  # its imports overlap the structure read
     try:
         doc = _fallback(_read_structure(path, pages, box))
         by_gs = [p for p in doc.pages if _drawn_by_gs(p)]
         own = replace(doc, pages=tuple(p for p in doc.pages if not _drawn_by_gs(p)))
+        if registration:
+            worker.request({"op": "registration"})
         out = dict(zip((p.number for p in own.pages), _render_mupdf(worker, path, own, dpi, box, samples)))
     finally:
         worker.close()
     if by_gs:
         gs_doc = replace(doc, pages=tuple(by_gs))
-        out.update(zip((p.number for p in gs_doc.pages), _render_gs(path, gs_doc, dpi, box, float(timeout), samples)))
+        out.update(zip((p.number for p in gs_doc.pages),
+                       _render_gs(path, gs_doc, dpi, box, float(timeout), samples, registration)))
     return [out[p.number] for p in doc.pages]
 
 

@@ -114,7 +114,8 @@ def preflight_file(path: str | Path, *, rules: RuleSet | str | None = None, pres
         if not numbers:
             raise InputError("the PDF has no pages", path)
         check_dpi = float(dpi or rules["check-dpi"])
-        read = lambda n: read_pdf_samples(path, dpi=check_dpi, pages=[n], engine=pdf_engine)[0]  # uint8
+        read = lambda n: read_pdf_samples(path, dpi=check_dpi, pages=[n], engine=pdf_engine,
+                                           registration_plate=True)[0]  # uint8; /All marks on a plate of their own: no TAC
     else:
         if pages is not None and path.exists():
             select_pages(path, pages)  # one page: --pages 2 is an error
