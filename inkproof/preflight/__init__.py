@@ -70,11 +70,15 @@ class PageSummary:
     source: Path
     icc_description: str | None
     notes: tuple[str, ...]
+    #: the technical and finishing planes (``inkproof.separations.TechnicalPlane``), without their pixels
+    not_inked: tuple = ()
 
     @classmethod
     def of(cls, job) -> "PageSummary":
+        from dataclasses import replace
         return cls(tuple(job.names), tuple(job.dpi), tuple(job.shape), tuple(job.size_mm), Path(job.source),
-                   job.icc_description, tuple(job.notes))
+                   job.icc_description, tuple(job.notes),
+                   tuple(replace(t, coverage=None) for t in getattr(job, "not_inked", ())))
 
 
 def _is_pdf(path: Path) -> bool:
