@@ -122,7 +122,7 @@ def prepare(job: Job, settings: RenderSettings = RenderSettings(), *, library: I
     from inkproof.gloss import kernel
     positions = pixel_positions_mm(job.shape, job.dpi, gloss.index)
     packed = kernel.gloss_pixels(index=gloss.index, positions_mm=positions, f0=gloss.f0,
-                                 roughness=gloss.roughness, metallic=gloss.metallic,
+                                 roughness=gloss.roughness, metallic=gloss.metallic, f82_tint=gloss.f82_tint,
                                  normals=None if normals is None else normals.reshape(-1, 3)[gloss.index])
     provenance = {
         "inkproof": __version__,

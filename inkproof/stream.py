@@ -411,7 +411,8 @@ def _at_page_positions(static: render.StaticLayers, page_index: np.ndarray, ctx:
     if getattr(static, "gloss_pixels", None) is not None:
         from inkproof.gloss import kernel
         changes["gloss_pixels"] = kernel.gloss_pixels(index=g.index, positions_mm=positions, f0=g.f0,
-                                                      roughness=g.roughness, metallic=g.metallic)
+                                                      roughness=g.roughness, metallic=g.metallic,
+                                                      f82_tint=g.f82_tint)
     return replace(static, **changes)
 
 

@@ -78,6 +78,21 @@ class TestShadeKernel:
                                    view_model=view_model, level_selection=level_selection)
         assert relative_error(out, expected).max() <= KERNEL_RTOL
 
+    @pytest.mark.parametrize("method", sorted(shading.SPECULAR_METHODS))
+    def test_f82_tint_matches_the_numpy_reference(self, env, pixels_and_views, method):
+        # the conductor Fresnel (shading.F_F82, the DFG table's third channel) in the kernel
+        px, positions, normals, f0, roughness, metallic = pixels_and_views
+        tint = np.random.default_rng(33).uniform(0.8, 1.05, (px.count, 3)).astype(np.float32)
+        tinted = gloss_pixels(index=px.index, positions_mm=positions, f0=f0, roughness=roughness,
+                              metallic=metallic, normals=normals, f82_tint=tint)
+        out = add_gloss(np.zeros((px.count, 3), np.float32), tinted, env, EYE, method=method, engine="numba")
+        expected = numpy_reference(env, positions, normals, f0, roughness, metallic, method=method, f82_tint=tint)
+        assert relative_error(out, expected).max() <= KERNEL_RTOL
+        schlick = add_gloss(np.zeros((px.count, 3), np.float32), px, env, EYE, method=method, engine="numba")
+        if shading.method_spec(method).dfg:  # (Karis's fit has no F82 channel; the test light is
+            # near the normal: VoH ≈ 1, F ≈ f0 either way)
+            assert relative_error(out, schlick).max() > 10 * KERNEL_RTOL  # the tint is not ignored
+
     @pytest.mark.parametrize("direct_light", [True, False])
     def test_direct_light_override(self, env, pixels_and_views, direct_light):
         px, positions, normals, f0, roughness, metallic = pixels_and_views

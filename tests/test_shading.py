@@ -22,8 +22,13 @@ from inkproof.gloss.shading import (
     SPECULAR_METHODS,
     D_Beckmann,
     D_GGX,
+    F82_MU,
+    F82_SCALE,
     F_Conductor,
+    F_F82,
     F_Schlick,
+    f82_coefficient,
+    f82_tint_from_nk,
     V_SmithGGXCorrelated,
     decode_normal_map,
     direct_light_term,
@@ -73,9 +78,11 @@ def random_hemisphere(n: int, seed: int, min_z: float = 0.05) -> np.ndarray:
     return v[v[:, 2] > min_z][:n]
 
 
-def directional_albedo(f0: float, NoV: float, roughness: float, n_theta: int = 400, n_phi: int = 128) -> float:
+def directional_albedo(f0: float, NoV: float, roughness: float, n_theta: int = 400, n_phi: int = 128,
+                       tint: float | None = None) -> float:
     """∫ D V F NoL dω_l over the hemisphere by midpoint quadrature over half vectors
-    (dω_l = 4 VoH dω_h), for n = (0, 0, 1) and v in the xz plane."""
+    (dω_l = 4 VoH dω_h), for n = (0, 0, 1) and v in the xz plane; F Schlick's, or F_F82 with
+    ``tint``."""
     v = np.array([np.sqrt(1.0 - NoV**2), 0.0, NoV])
     theta = (np.arange(n_theta) + 0.5) / n_theta * (np.pi / 2)
     phi = (np.arange(n_phi) + 0.5) / n_phi * (2 * np.pi)
@@ -88,7 +95,8 @@ def directional_albedo(f0: float, NoV: float, roughness: float, n_theta: int = 4
     brdf = (
         D_GGX(h[:, 2], roughness)
         * V_SmithGGXCorrelated(NoV, np.maximum(NoL, 1e-4), roughness)
-        * F_Schlick(np.full((len(h), 3), f0), VoH)[:, 0]
+        * (F_Schlick(np.full((len(h), 3), f0), VoH) if tint is None
+           else F_F82(np.full((len(h), 3), f0), np.full((len(h), 3), tint), VoH))[:, 0]
     )
     weight = np.sin(T).reshape(-1) * (np.pi / 2 / n_theta) * (2 * np.pi / n_phi)
     return float(np.sum(np.where(above, brdf * NoL * 4 * VoH, 0.0) * weight))
@@ -237,6 +245,84 @@ class TestF_Conductor:
         assert np.isfinite(F_Conductor(0.0, 0.0, np.float32([0, 0.5, 1]))).all()
 
 
+class TestF_F82:
+    """The F82-tint Fresnel (Hoffman 2019, Kutz et al. 2021) fitted to the shipped metals' n + ik."""
+
+    GOLD, ALUMINIUM = TestF_Conductor.GOLD, TestF_Conductor.ALUMINIUM
+
+    def exact_and_fit(self, nk, cos):
+        n, k = np.array(nk).T
+        exact = F_Conductor(n, k, cos[:, None] * np.ones(3))
+        f0 = F_Conductor(n, k, np.ones(3))
+        return exact, F_F82(np.tile(f0, (cos.size, 1)), np.tile(f82_tint_from_nk(n, k), (cos.size, 1)), cos), f0
+
+    @pytest.mark.parametrize("metal", ["GOLD", "ALUMINIUM"])
+    def test_meets_the_conductor_at_normal_f82_angle_and_grazing(self, metal):
+        cos = np.float32([1.0, F82_MU, 0.0])
+        exact, fit, _ = self.exact_and_fit(getattr(self, metal), cos)
+        np.testing.assert_allclose(fit, exact, atol=2e-6)
+
+    def test_closer_to_the_conductor_than_schlick_for_the_shipped_metals(self):
+        # Measured on 1001 angles: aluminium (the silver ink) Schlick 0.113 → F82 0.012 at worst;
+        # gold 0.018 → 0.017 (its blue channel's curve is not of the F82 shape between 40° and 75°;
+        # red and green 0.017 → 0.006); the cosine-weighted rms falls for both metals.
+        cos = np.linspace(0, 1, 1001, dtype=np.float32)
+        for nk, bound in ((self.GOLD, 0.018), (self.ALUMINIUM, 0.013)):
+            exact, fit, f0 = self.exact_and_fit(nk, cos)
+            schlick = F_Schlick(np.tile(f0, (cos.size, 1)), cos)
+            assert np.abs(fit - exact).max() <= bound
+            rms = lambda e: float(np.sqrt(np.sum(e * e * cos[:, None]) / np.sum(cos)))  # noqa: E731
+            assert rms(fit - exact) < rms(schlick - exact)
+        _, fit, f0 = self.exact_and_fit(self.ALUMINIUM, cos)
+        assert np.abs(F_Schlick(np.tile(f0, (cos.size, 1)), cos) - F_Conductor(
+            *np.array(self.ALUMINIUM).T, cos[:, None] * np.ones(3))).max() > 0.1
+
+    def test_tint_one_is_schlick_and_the_coefficient_formula(self):
+        f0 = np.float32([[0.9, 0.5, 0.1]])
+        cos = np.linspace(0, 1, 11, dtype=np.float32)
+        np.testing.assert_array_equal(F_F82(np.tile(f0, (11, 1)), np.ones((11, 3)), cos), F_Schlick(np.tile(f0, (11, 1)), cos))
+        # a = F_Schlick(f0, 1/7) (1 − t) / (μ̄ (1 − μ̄)⁶): F(μ̄) = t · F_Schlick(f0, μ̄)
+        t = np.float32([[0.8, 0.9, 1.1]])
+        at = F_F82(f0, t, np.float32([1 / 7]))
+        np.testing.assert_allclose(at, t * F_Schlick(f0, np.float32([1 / 7])), rtol=1e-5)
+        np.testing.assert_allclose(f82_coefficient(f0, t) * (1 / 7) * (6 / 7) ** 6,
+                                   F_Schlick(f0, np.float32([1 / 7])) * (1 - t), rtol=1e-5)
+
+    @pytest.mark.parametrize("roughness", [0.2, 0.5, 1.0])
+    @pytest.mark.parametrize("NoV", [0.2, 0.5, 0.9])
+    def test_split_sum_albedo_with_the_third_channel_is_the_integral(self, roughness, NoV):
+        # f0·A + B − a·C from the table against the midpoint integral of D V F_F82 NoL
+        for f0, tint in ((0.9, 0.88), (0.4, 0.79), (0.95, 1.0)):
+            exact = directional_albedo(f0, NoV, roughness, n_theta=2000, n_phi=256, tint=tint)
+            lut = float(env_brdf_lut(np.full(3, f0), NoV, roughness, np.full(3, tint))[0])
+            assert lut == pytest.approx(exact, abs=TestEnvBrdfLut.LUT_TOLERANCE)
+
+
+class TestShippedDfgTable:
+    # The shipped file is the float32 rounding of the same float64 quadrature: equal to it up to
+    # the last float32 ulp of a value ≤ 1 (6e-8) wherever numpy's sums run in another order.
+    TOLERANCE = 1e-6
+
+    def test_shipped_file_equals_the_freshly_computed_table(self):
+        path = dfg.shipped_table_path()
+        assert path.is_file(), f"{path} missing: regenerate with python -m inkproof.gloss.dfg"
+        shipped = np.load(path)
+        fresh = dfg.compute_dfg_table()
+        assert shipped.shape == fresh.shape == (dfg.DFG_SIZE, dfg.DFG_SIZE, dfg.DFG_CHANNELS)
+        np.testing.assert_allclose(shipped, fresh, rtol=0, atol=self.TOLERANCE)
+        np.testing.assert_array_equal(dfg.dfg_table(), shipped)  # what the shading reads
+
+    def test_file_name_holds_the_parameters(self):
+        name = dfg.shipped_table_path().name
+        for part in (f"{dfg.DFG_SIZE}x{dfg.DFG_SIZE}", f"u{dfg.DFG_NODES_U}", f"phi{dfg.DFG_NODES_PHI}", "ABC"):
+            assert part in name
+
+    def test_regenerating_writes_the_same_table(self, tmp_path):
+        out = dfg.write_shipped_table(tmp_path / "table.npy")
+        np.testing.assert_array_equal(np.load(out), np.load(dfg.shipped_table_path()))
+        assert [p.name for p in tmp_path.iterdir()] == ["table.npy"]  # no temporary left
+
+
 class TestEnvBrdfApprox:
     def test_sum_for_a_white_mirror_is_one_minus_0_55_roughness(self):
         # Karis' fit: f0·A + B with f0 = 1 is A + B = 1 − 0.55 r, whatever NoV.
@@ -286,8 +372,10 @@ class TestEnvBrdfLut:
 
     def test_table_shape_range_and_floors(self):
         table = dfg.dfg_table()
-        assert table.shape == (dfg.DFG_SIZE, dfg.DFG_SIZE, 2) and table.dtype == np.float32
-        assert (table >= 0).all() and (table.sum(-1) <= 1 + 1e-4).all()
+        assert table.shape == (dfg.DFG_SIZE, dfg.DFG_SIZE, 3) and table.dtype == np.float32
+        assert (table >= 0).all() and (table[..., :2].sum(-1) <= 1 + 1e-4).all()
+        # C = ∫ D V μ(1 − μ)⁶ NoL dω ≤ max μ(1 − μ)⁶ · (A + B) = (A + B) / F82_SCALE
+        assert (table[..., 2] <= table[..., :2].sum(-1) / float(F82_SCALE) + 1e-6).all()
         assert not table.flags.writeable
         assert dfg._MIN_ROUGHNESS == pytest.approx(float(MIN_ROUGHNESS), rel=1e-6)
         assert dfg._MIN_N_DOT_V == pytest.approx(float(MIN_N_DOT_V), rel=1e-6)

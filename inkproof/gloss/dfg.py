@@ -3,15 +3,19 @@ Engine 4"): the DFG table (directional albedo of this package's D·V·F, tabulat
 roughness) and the GGX-prefiltered environment (the cube map convolved with the GGX lobe, one
 level per roughness).
 
-    ∫ L(l) f_r(v, l) NoL dω_l  ≈  LD(r_mirror, r) · (f0 · A(NoV, r) + B(NoV, r))
+    ∫ L(l) f_r(v, l) NoL dω_l  ≈  LD(r_mirror, r) · (f0 · A(NoV, r) + B(NoV, r) − a · C(NoV, r))
 
     LD(R, r)  = ∫ L(l) D(h) V NoL dω / ∫ D(h) V NoL dω  for the flat page (n = +z) and the view
                                                         v that mirrors into R (Karis: n = v = R)
     A(NoV, r) = ∫ D V (1 − F_c) NoL dω,   B = ∫ D V F_c NoL dω,   F_c = (1 − VoH)⁵
+    C(NoV, r) = ∫ D V VoH (1 − VoH)⁶ NoL dω
 
-(F = f0 + (1 − f0) F_c is Schlick's, so ∫ D V F NoL dω = f0·A + B exactly.)
+(F = f0 + (1 − f0) F_c − a · VoH (1 − VoH)⁶ is the F82-tint Fresnel of Hoffman 2019 and Kutz et al.
+2021, ``shading.F_F82``; a = 0 is Schlick's; so ∫ D V F NoL dω = f0·A + B − a·C exactly.)
 
-DFG table: built once per process on first use (~0.5 s, numpy) and kept in memory, not shipped:
+DFG table: shipped as package data (``inkproof/gloss/data/``, its file named by the table's
+parameters, ``shipped_table_path``; regenerate with ``python -m inkproof.gloss.dfg``) and read on
+first use; computed (~0.8 s, numpy) only where the file for the current parameters is missing:
 64 × 64 nodes, roughness r = j / 63 (rows) × NoV = i / 63 (columns), NoV = 0 evaluated at
 ``MIN_N_DOT_V`` as the shading clamps it. Each node is the integral over half vectors,
 importance-transformed by the GGX distribution (u = tan²θh / (α² + tan²θh) is the CDF of
@@ -75,7 +79,7 @@ def _gauss_legendre_unit(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _dfg_integral(NoV: np.ndarray, roughness: float, nodes_u: int, nodes_phi: int) -> np.ndarray:
-    """(len(NoV), 2): A, B for one roughness (float64 quadrature, module docstring)."""
+    """(len(NoV), 3): A, B, C for one roughness (float64 quadrature, module docstring)."""
     alpha = max(float(roughness), _MIN_ROUGHNESS) ** 2
     a2 = alpha * alpha
     xu, wu = _gauss_legendre_unit(nodes_u)
@@ -95,9 +99,12 @@ def _dfg_integral(NoV: np.ndarray, roughness: float, nodes_u: int, nodes_phi: in
     NoL = np.maximum(2 * VoH * NoH - N, 0)
     V = 0.5 / (NoL * np.sqrt(N * N * (1 - a2) + a2) + N * np.sqrt(NoL * NoL * (1 - a2) + a2))
     g = V * NoL * 4 * VoH / NoH
-    Fc = (1 - np.clip(VoH, 0, 1)) ** 5
+    mu = np.clip(VoH, 0, 1)
+    Fc = (1 - mu) ** 5
+    F82 = mu * (1 - mu) ** 6
     w = u_max * wu * wp[None, :, None]
-    return np.stack([(g * (1 - Fc) * w).sum((1, 2)), (g * Fc * w).sum((1, 2))], axis=-1)
+    return np.stack([(g * (1 - Fc) * w).sum((1, 2)), (g * Fc * w).sum((1, 2)), (g * F82 * w).sum((1, 2))],
+                    axis=-1)
 
 
 def directional_albedo_terms(NoV, roughness, *, nodes_u: int = DFG_NODES_U,
@@ -113,36 +120,103 @@ def directional_albedo_terms(NoV, roughness, *, nodes_u: int = DFG_NODES_U,
     >>> bool(abs(directional_albedo_terms(np.array([1.0]), 0.045).sum() - 1.0) < 2e-3)
     True
     """
-    return _dfg_integral(np.atleast_1d(NoV), float(roughness), nodes_u, nodes_phi)
+    return _dfg_integral(np.atleast_1d(NoV), float(roughness), nodes_u, nodes_phi)[:, :2]
 
 
+def f82_term(NoV, roughness, *, nodes_u: int = DFG_NODES_U, nodes_phi: int = DFG_NODES_PHI) -> np.ndarray:
+    """The F82-tint channel C = ∫ D V VoH (1 − VoH)⁶ NoL dω by quadrature, not from the table.
+
+    Domain: as :func:`directional_albedo_terms`. Range: (N,) float64, 0 ≤ C ≤ 6⁶/7⁷ · (A + B).
+    """
+    return _dfg_integral(np.atleast_1d(NoV), float(roughness), nodes_u, nodes_phi)[:, 2]
+
+
+#: Channels of the DFG table: A, B (Schlick's split sum) and C (the F82-tint term).
+DFG_CHANNELS = 3
 _DFG_LOCK = threading.Lock()
+
+
+def compute_dfg_table() -> np.ndarray:
+    """The DFG table by quadrature (~0.8 s): (DFG_SIZE, DFG_SIZE, DFG_CHANNELS) float32."""
+    NoV = np.linspace(0.0, 1.0, DFG_SIZE)
+    return np.stack([_dfg_integral(NoV, r, DFG_NODES_U, DFG_NODES_PHI)
+                     for r in np.linspace(0.0, 1.0, DFG_SIZE)]).astype(np.float32)
+
+
+def shipped_table_path():
+    """Where the shipped DFG table for the current parameters lives (a ``Path``): the file name
+    holds every parameter the table depends on (size, quadrature nodes, the floors, the channels),
+    so a change of any of them makes the shipped file a miss, never a wrong table."""
+    from pathlib import Path
+
+    name = (f"dfg-{DFG_SIZE}x{DFG_SIZE}-u{DFG_NODES_U}-phi{DFG_NODES_PHI}-rmin{_MIN_ROUGHNESS:g}"
+            f"-novmin{_MIN_N_DOT_V:g}-ABC.npy")
+    return Path(__file__).resolve().parent / "data" / name
 
 
 @functools.lru_cache(maxsize=1)
 def _dfg_table_cached() -> np.ndarray:
-    NoV = np.linspace(0.0, 1.0, DFG_SIZE)
-    table = np.stack([_dfg_integral(NoV, r, DFG_NODES_U, DFG_NODES_PHI)
-                      for r in np.linspace(0.0, 1.0, DFG_SIZE)])
-    table = table.astype(np.float32)
+    path = shipped_table_path()
+    table = None
+    if path.is_file():
+        table = np.load(path, allow_pickle=False)
+        if table.shape != (DFG_SIZE, DFG_SIZE, DFG_CHANNELS) or table.dtype != np.float32:
+            table = None
+    if table is None:
+        table = compute_dfg_table()
+    table = np.ascontiguousarray(table, np.float32)
     table.flags.writeable = False
     return table
 
 
 def dfg_table() -> np.ndarray:
-    """The DFG table, built on first use (~0.5 s) and cached for the process.
+    """The DFG table: the shipped file (``shipped_table_path``), computed (~0.8 s) only if that is
+    missing; cached for the process.
 
-    Range: (DFG_SIZE, DFG_SIZE, 2) float32, read-only: [j, i] = (A, B) at roughness j/(N−1)
+    Range: (DFG_SIZE, DFG_SIZE, 3) float32, read-only: [j, i] = (A, B, C) at roughness j/(N−1)
     (rows) and NoV i/(N−1) (columns).
     """
     with _DFG_LOCK:
         return _dfg_table_cached()
 
 
+def write_shipped_table(path=None):
+    """Compute the table and write it to ``path`` (default ``shipped_table_path()``) through a
+    temporary file and a rename; return the path."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path) if path is not None else shipped_table_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table = compute_dfg_table()
+    fd, tmp = tempfile.mkstemp(prefix=".dfg-", suffix=".npy", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.save(fh, table, allow_pickle=False)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def dfg_lookup_abc(NoV, roughness) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C) by bilinear interpolation in :func:`dfg_table` (clamp to edge), float32 (...);
+    NaN where NoV or roughness is NaN."""
+    return _lookup(NoV, roughness, 3)
+
+
 def dfg_lookup(NoV, roughness) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) by bilinear interpolation in :func:`dfg_table` (clamp to edge), float32 (...);
     NaN where NoV or roughness is NaN."""
-    table = dfg_table()
+    return _lookup(NoV, roughness, 2)
+
+
+def _lookup(NoV, roughness, channels: int):
+    table = dfg_table()[..., :channels]
     last = DFG_SIZE - 1
     x = np.clip(np.asarray(NoV, np.float32), 0, 1) * np.float32(last)
     y = np.clip(np.asarray(roughness, np.float32), 0, 1) * np.float32(last)
@@ -156,7 +230,7 @@ def dfg_lookup(NoV, roughness) -> tuple[np.ndarray, np.ndarray]:
     top = table[y0, x0] + (table[y0, x0 + 1] - table[y0, x0]) * fx
     bottom = table[y0 + 1, x0] + (table[y0 + 1, x0 + 1] - table[y0 + 1, x0]) * fx
     ab = np.where(nan[..., None], np.float32(np.nan), top + (bottom - top) * fy).astype(np.float32)
-    return ab[..., 0], ab[..., 1]
+    return tuple(ab[..., c] for c in range(channels))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -520,3 +594,7 @@ def prefilter_environment(environment: Environment, *, engine: str = "auto",
             _PREFILTER_CACHE[key] = result
         weakref.finalize(environment, _PREFILTER_CACHE.pop, key, None)
     return result
+
+
+if __name__ == "__main__":  # python -m inkproof.gloss.dfg: regenerate the shipped DFG table
+    print(write_shipped_table())

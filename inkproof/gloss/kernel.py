@@ -11,7 +11,8 @@ loop — square roots are instructions, the level and DFG lookups are tables)::
     R      = 2 NoV n − v
     rad    = trilinear cube lookup of R at level(r)     face picked with selects (OpenGL 4.6
                                                         table 8.19, as environment.py)
-    spec   = rad · (f0 · A + B)                         DFG table, or Karis's fit (paper-mip)
+    spec   = rad · (f0 · A + B − a · C)                 DFG table (a: the F82 tint's, 0 without
+                                                        one), or Karis's fit (paper-mip, a = 0)
              · (1 + f0 (1/(A + B) − 1))                 DFG: multiple-scattering compensation
            + D · V · F · NoL · E_light                  if the method adds the light
     out[index] += metallic · spec
@@ -294,12 +295,13 @@ _C1 = (1.0, 0.0425, 1.04, -0.04)
 
 def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_mode, eye, view_dir,
                   flat, offsets, sizes, level_table, nearest_level, albedo_mode, dfg,
-                  light_on, light_dir, light_irr, min_rough, min_nov):
+                  light_on, light_dir, light_irr, min_rough, min_nov, tint, has_tint):
     """See the module docstring. out (P, 3) += metallic · spec at rows ``index``.
 
     pos, nrm, f0: (3, N) planar; rough, metallic (N,); flat (T, 3) texels of all levels, level k's
     face f row y column x at offsets[k] + (f·n + y)·n + x with n = sizes[k]; level_table (K,)
-    level at r = i/(K−1); dfg (D, D, 2) [roughness, NoV]; albedo_mode 0 = Karis fit, 1 = DFG.
+    level at r = i/(K−1); dfg (D, D, 3) [roughness, NoV] (A, B, C); albedo_mode 0 = Karis fit,
+    1 = DFG; tint (3, N) planar F82 tint, read only if has_tint (shading.F_F82; a = 0 without).
     """
     n_px = index.shape[0]
     n_blocks = (n_px + BLOCK - 1) // BLOCK
@@ -316,6 +318,9 @@ def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_m
     lx = light_dir[0]
     ly = light_dir[1]
     lz = light_dir[2]
+    m82 = one - np.float32(1.0 / 7.0)  # shading.F82_MU
+    m82_5 = (m82 * m82) * (m82 * m82) * m82
+    scale82 = np.float32(7.0 ** 7 / 6.0 ** 6)  # shading.F82_SCALE
     for blk in _prange(n_blocks):
         for i in range(blk * BLOCK, min(n_px, (blk + 1) * BLOCK)):
             # --- view and normal ---------------------------------------------------------
@@ -439,7 +444,11 @@ def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_m
                 b_bot = dfg[iy + 1, ix, 1] + (dfg[iy + 1, ix + 1, 1] - dfg[iy + 1, ix, 1]) * wx
                 A = a_top + (a_bot - a_top) * wy
                 B = b_top + (b_bot - b_top) * wy
+                c_top = dfg[iy, ix, 2] + (dfg[iy, ix + 1, 2] - dfg[iy, ix, 2]) * wx
+                c_bot = dfg[iy + 1, ix, 2] + (dfg[iy + 1, ix + 1, 2] - dfg[iy + 1, ix, 2]) * wx
+                C = c_top + (c_bot - c_top) * wy
             else:
+                C = zero
                 q0 = r * np.float32(-1.0) + np.float32(1.0)
                 q1 = r * np.float32(-0.0275) + np.float32(0.0425)
                 q2 = r * np.float32(-0.572) + np.float32(1.04)
@@ -450,9 +459,17 @@ def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_m
             f0r = f0[0, i]
             f0g = f0[1, i]
             f0b = f0[2, i]
-            spec_r = rad_r * max(f0r * A + B, zero)
-            spec_g = rad_g * max(f0g * A + B, zero)
-            spec_b = rad_b * max(f0b * A + B, zero)
+            if has_tint:  # shading.f82_coefficient: a = F_Schlick(f0, 1/7) (1 − t) 7⁷/6⁶
+                ar = (f0r + (one - f0r) * m82_5) * (one - tint[0, i]) * scale82
+                ag = (f0g + (one - f0g) * m82_5) * (one - tint[1, i]) * scale82
+                ab = (f0b + (one - f0b) * m82_5) * (one - tint[2, i]) * scale82
+            else:
+                ar = zero
+                ag = zero
+                ab = zero
+            spec_r = rad_r * max(f0r * A + B - ar * C, zero)
+            spec_g = rad_g * max(f0g * A + B - ag * C, zero)
+            spec_b = rad_b * max(f0b * A + B - ab * C, zero)
             if albedo_mode == 1:  # shading.energy_compensation: 1 + f0 (1/E_ss − 1), E_ss = A + B
                 inv_e = one / max(A + B, np.float32(1e-4)) - one
                 spec_r *= one + f0r * inv_e
@@ -491,10 +508,11 @@ def _shade_kernel(out, index, pos, nrm, has_normals, f0, rough, metallic, view_m
                     V = half / (ggxv + ggxl)
                     om = one - voh
                     fc = (om * om) * (om * om) * om
+                    f82 = voh * (om * om * om) * (om * om * om)
                     dvn = D * V * nol
-                    spec_r += dvn * (f0r + (one - f0r) * fc) * light_irr[0]
-                    spec_g += dvn * (f0g + (one - f0g) * fc) * light_irr[1]
-                    spec_b += dvn * (f0b + (one - f0b) * fc) * light_irr[2]
+                    spec_r += dvn * min(max(f0r + (one - f0r) * fc - ar * f82, zero), one) * light_irr[0]
+                    spec_g += dvn * min(max(f0g + (one - f0g) * fc - ag * f82, zero), one) * light_irr[1]
+                    spec_b += dvn * min(max(f0b + (one - f0b) * fc - ab * f82, zero), one) * light_irr[2]
             w = metallic[i]
             row = index[i]
             out[row, 0] += w * spec_r
@@ -508,7 +526,8 @@ class GlossPixels:
 
     ``index`` (N,) int64 rows of the flat (H·W, 3) page; ``positions`` (3, N) mm, screen frame;
     ``normals`` (3, N) unit vectors or None (flat paper, n = (0, 0, 1)); ``f0`` (3, N) linear RGB
-    in [0, 1]; ``roughness`` (N,) perceptual; ``metallic`` (N,) weight in [0, 1].
+    in [0, 1]; ``roughness`` (N,) perceptual; ``metallic`` (N,) weight in [0, 1]; ``f82_tint``
+    (3, N) the F82 tint (``shading.F_F82``) or None (Schlick's F).
     """
 
     index: np.ndarray
@@ -517,6 +536,7 @@ class GlossPixels:
     f0: np.ndarray
     roughness: np.ndarray
     metallic: np.ndarray
+    f82_tint: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -530,11 +550,11 @@ def _planar(a, n: int, name: str) -> np.ndarray:
     return np.ascontiguousarray(a.T)
 
 
-def gloss_pixels(*, index, positions_mm, f0, roughness, metallic, normals=None) -> GlossPixels:
+def gloss_pixels(*, index, positions_mm, f0, roughness, metallic, normals=None, f82_tint=None) -> GlossPixels:
     """Pack the metallic pixels for :func:`add_gloss` (planar copies; inputs are not changed).
 
     Domain: ``index`` (N,) ints; ``positions_mm``, ``f0``, ``normals`` (N, 3); ``roughness``,
-    ``metallic`` (N,). Range: :class:`GlossPixels`.
+    ``metallic`` (N,); ``f82_tint`` (N, 3) or None. Range: :class:`GlossPixels`.
     """
     index = np.ascontiguousarray(np.asarray(index, np.int64).reshape(-1))
     n = index.size
@@ -545,6 +565,7 @@ def gloss_pixels(*, index, positions_mm, f0, roughness, metallic, normals=None) 
         f0=_planar(f0, n, "f0"),
         roughness=np.ascontiguousarray(np.asarray(roughness, np.float32).reshape(n)),
         metallic=np.ascontiguousarray(np.asarray(metallic, np.float32).reshape(n)),
+        f82_tint=None if f82_tint is None else _planar(f82_tint, n, "f82_tint"),
     )
 
 
@@ -650,7 +671,9 @@ def add_gloss(rgb_linear: np.ndarray, pixels: GlossPixels, environment, eye_mm, 
         eye, view_dir, tables.flat, tables.offsets, tables.sizes, tables.level_table,
         level_selection == "nearest", 1 if spec.dfg else 0, dfg_table(),
         bool(spec.direct_light), light_dir.astype(np.float32), light_irr.astype(np.float32),
-        np.float32(shading.MIN_ROUGHNESS), np.float32(shading.MIN_N_DOT_V))
+        np.float32(shading.MIN_ROUGHNESS), np.float32(shading.MIN_N_DOT_V),
+        pixels.f82_tint if pixels.f82_tint is not None else np.ones((3, 1), np.float32),
+        pixels.f82_tint is not None)
     return rgb_linear
 
 
@@ -677,6 +700,7 @@ def _add_gloss_numpy(rgb_linear, pixels, environment, eye, *, view_model, target
         spec = shading.specular(normals=normals, views=views, f0=pixels.f0[:, sl].T,
                                 roughness=pixels.roughness[sl], environment=environment,
                                 method=method, direct_light=direct_light,
-                                level_selection=level_selection, prefiltered=prefiltered)
+                                level_selection=level_selection, prefiltered=prefiltered,
+                                f82_tint=None if pixels.f82_tint is None else pixels.f82_tint[:, sl].T)
         np.add.at(rgb_linear, pixels.index[sl], pixels.metallic[sl, None] * spec)
     return rgb_linear

@@ -4,7 +4,8 @@ every texel of the environment's finite level-0 cube map, and the accuracy scene
 
     L_o(v) = Σ_t  f_r(n, v, l_t) · NoL_t · L_t · Ω_t        over all 6 n² texels t with NoL_t > 0
 
-f_r = D_GGX · V_SmithGGXCorrelated · F_Schlick, the same terms (and the same floors) as
+f_r = D_GGX · V_SmithGGXCorrelated · F (``shading.F_F82`` with the pixels' F82 tint, Schlick's
+without one), the same terms (and the same floors) as
 :mod:`inkproof.gloss.shading`, times its multiple-scattering compensation
 (``shading.energy_compensation``, a factor per pixel) unless ``multiple_scattering=False``; l_t is the direction through the texel centre, Ω_t its exact solid
 angle (``cube_texel_solid_angles``), L_t its radiance. The environment is taken as piecewise
@@ -108,7 +109,8 @@ NEAR_LOBE_ALPHAS = 30.0
 
 
 def reference_specular(*, normals, views, f0, roughness, environment, include_light: bool = False,
-                       subtexels: int | None = None, multiple_scattering: bool = True) -> np.ndarray:
+                       subtexels: int | None = None, multiple_scattering: bool = True,
+                       f82_tint=None) -> np.ndarray:
     """Exact outgoing specular radiance of each pixel (module docstring).
 
     ==========  ======================================================================
@@ -118,7 +120,8 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
                 ``include_light``, its light) or (6, n, n, 3) faces; ``subtexels``: fixed
                 subdivision, or None for :func:`subtexels_for` per pixel;
                 ``multiple_scattering``: times ``shading.energy_compensation`` as the
-                DFG methods shade (False: the single-scatter integral alone)
+                DFG methods shade (False: the single-scatter integral alone);
+                ``f82_tint`` (N, 3) F82 tint per pixel or None (Schlick's F)
     Range       (N, 3) float32 linear RGB radiance ≥ 0; 0 where n·v ≤ 0
     ==========  ======================================================================
     """
@@ -128,6 +131,8 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
     v = np.asarray(views, np.float32).reshape(-1, 3)
     count = nrm.shape[0]
     f0 = np.broadcast_to(np.asarray(f0, np.float32), (count, 3))
+    a82 = (np.zeros((count, 3), np.float32) if f82_tint is None else
+           shading.f82_coefficient(f0, np.broadcast_to(np.asarray(f82_tint, np.float32), (count, 3))))
     r = shading._clamp_roughness(np.broadcast_to(np.asarray(roughness, np.float32), (count,)))
     NoV_signed = np.einsum("ij,ij->i", nrm, v)
     facing = NoV_signed > 0
@@ -154,6 +159,7 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
             nn, vv, ff, rr, nov = nrm[sel], v[sel], f0[sel], r[sel], NoV[sel]
             acc_f0 = np.zeros((len(sel), 3), np.float64)   # Σ w (1 − Fc) L
             acc_fc = np.zeros((len(sel), 3), np.float64)   # Σ w Fc L
+            acc_82 = np.zeros((len(sel), 3), np.float64)   # Σ w VoH (1 − VoH)⁶ L
             for j in range(0, n_tex, tex_chunk):
                 l = dirs[j:j + tex_chunk]
                 NoL_signed = nn @ l.T
@@ -174,11 +180,15 @@ def reference_specular(*, normals, views, f0, roughness, environment, include_li
                 wFc = w * Fc
                 acc_fc += (wFc @ L).astype(np.float64)
                 acc_f0 += ((w - wFc) @ L).astype(np.float64)
-            out[sel] = ff * acc_f0 + acc_fc
+                if f82_tint is not None:
+                    acc_82 += ((w * VoH * (one_minus * one_minus * one_minus) ** 2) @ L).astype(np.float64)
+            out[sel] = np.maximum(ff * acc_f0 + acc_fc - a82[sel] * acc_82, 0.0)
     if multiple_scattering:
         out *= shading.energy_compensation(f0, NoV, r)
     if include_light and isinstance(environment, Environment):
-        out += shading.direct_light_term(nrm, v, f0, r, environment.light, NoV) * facing[:, None]
+        out += shading.direct_light_term(nrm, v, f0, r, environment.light, NoV,
+                                         None if f82_tint is None else np.broadcast_to(f82_tint, (count, 3))
+                                         ) * facing[:, None]
     return out.astype(np.float32)
 
 

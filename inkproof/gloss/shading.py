@@ -242,6 +242,70 @@ def F_Conductor(n, k, cos_theta) -> np.ndarray:
     return np.clip(F, 0.0, 1.0).astype(np.float32)
 
 
+#: μ̄ = cos θ at which the F82-tint Fresnel meets the conductor's exactly: 1/7 (θ ≈ 81.8°), where
+#: μ (1 − μ)⁶, the shape of its correction, peaks (Hoffman 2019; Kutz et al. 2021, §3.1.1).
+F82_MU = np.float32(1.0 / 7.0)
+#: 1 / (μ̄ (1 − μ̄)⁶) = 7⁷ / 6⁶: normalises the correction to 1 at μ̄.
+F82_SCALE = np.float32(7.0 ** 7 / 6.0 ** 6)
+
+
+def f82_tint_from_nk(n, k) -> np.ndarray:
+    """The F82 tint of a conductor of complex index n + ik per channel: t = F(μ̄) / F_Schlick(f0, μ̄)
+    with F the exact conductor Fresnel (``F_Conductor``), f0 = F(1), μ̄ = ``F82_MU`` — so that
+    ``F_F82`` equals F at normal incidence, at μ̄ and at grazing incidence (Kutz et al. 2021, §3.1.1).
+
+    ==========  ======================================================================
+    Domain      ``n``, ``k`` (..., 3) ≥ 0 per channel (R, G, B)
+    Range       (..., 3) float32 > 0: 1 for a metal Schlick already fits at μ̄; < 1 darker
+                towards grazing than Schlick (gold about 0.98–0.99, aluminium 0.88–0.94)
+    ==========  ======================================================================
+
+    >>> [round(float(t), 3) for t in f82_tint_from_nk([0.156, 0.424, 1.383], [3.602, 2.472, 1.915])]
+    [0.984, 0.993, 0.977]
+    >>> [round(float(t), 3) for t in f82_tint_from_nk([1.246, 0.789, 0.489], [6.852, 5.852, 4.778])]
+    [0.884, 0.916, 0.945]
+    """
+    n = np.asarray(n, np.float64)
+    k = np.asarray(k, np.float64)
+    f0 = F_Conductor(n, k, np.ones(n.shape)).astype(np.float64)
+    f82 = F_Conductor(n, k, np.full(n.shape, float(F82_MU))).astype(np.float64)
+    m = 1.0 - float(F82_MU)
+    return (f82 / (f0 + (1.0 - f0) * m ** 5)).astype(np.float32)
+
+
+def f82_coefficient(f0, f82_tint) -> np.ndarray:
+    """a of ``F_F82``: a = F_Schlick(f0, μ̄) · (1 − t) · 7⁷/6⁶ (Kutz et al. 2021, eq. 3.2); 0 where
+    t = 1 (Schlick). Domain: ``f0``, ``f82_tint`` (..., 3). Range: (..., 3) float32."""
+    f0 = _f32(f0)
+    m = np.float32(1.0) - F82_MU
+    m5 = (m * m) * (m * m) * m
+    return ((f0 + (np.float32(1.0) - f0) * m5) * (np.float32(1.0) - _f32(f82_tint)) * F82_SCALE).astype(np.float32)
+
+
+def F_F82(f0, f82_tint, VoH) -> np.ndarray:
+    """The F82-tint Fresnel (Lazányi & Szirmay-Kalos 2005's form as Hoffman 2019 parametrises it;
+    the Adobe Standard Material's metal Fresnel, Kutz et al. 2021)::
+
+        F(μ) = f0 + (1 − f0)(1 − μ)⁵ − a · μ (1 − μ)⁶,   a = f82_coefficient(f0, t),  μ = VoH
+
+    Schlick's plus one term that is 0 at μ = 0 and 1 and peaks at μ̄ = 1/7: with the tint of a
+    conductor (``f82_tint_from_nk``) it meets the exact conductor Fresnel at μ = 1, μ̄ and 0; for the
+    shipped gold and aluminium it is within 0.01 of it everywhere (Schlick: up to 0.05 and 0.12,
+    tests/test_shading.py). It is linear in f0 and a, so it fits the split sum as a third DFG
+    channel (``dfg.f82_term``).
+
+    ==========  ======================================================================
+    Domain      ``f0``, ``f82_tint`` (..., 3); ``VoH`` (...) cosine in [0, 1]
+    Range       (..., 3) float32 clipped to [0, 1]; F_Schlick where t = 1
+    ==========  ======================================================================
+    """
+    mu = np.clip(_f32(VoH), 0.0, 1.0)
+    m = np.float32(1.0) - mu
+    m3 = m * m * m
+    shape = (mu * m3 * m3)[..., None]
+    return np.clip(F_Schlick(f0, VoH) - f82_coefficient(f0, f82_tint) * shape, 0.0, 1.0).astype(np.float32)
+
+
 def env_brdf_approx(f0, NoV, roughness) -> np.ndarray:
     """Directional albedo of the specular BRDF, ∫ D V F NoL dω ≈ f0 · A + B, by Karis' analytic
     fit (Karis 2014, "Physically Based Shading on Mobile", after Lazarov 2013): the second factor
@@ -273,24 +337,30 @@ def env_brdf_approx(f0, NoV, roughness) -> np.ndarray:
     return np.maximum(f0 * A[..., None] + B[..., None], np.float32(0.0)).astype(np.float32)
 
 
-def env_brdf_lut(f0, NoV, roughness) -> np.ndarray:
-    """Directional albedo ∫ D V F NoL dω = f0 · A + B from the DFG table (Karis 2013's split-sum
-    second factor, tabulated from this module's own D_GGX · V_SmithGGXCorrelated · F_Schlick,
-    :mod:`inkproof.gloss.dfg`): no fitting error, only the table's interpolation (≤ 2e-3).
+def env_brdf_lut(f0, NoV, roughness, f82_tint=None) -> np.ndarray:
+    """Directional albedo ∫ D V F NoL dω = f0 · A + B − a · C from the DFG table (Karis 2013's
+    split-sum second factor, tabulated from this module's own D_GGX · V_SmithGGXCorrelated and
+    F_Schlick, plus the F82-tint channel C, :mod:`inkproof.gloss.dfg`): no fitting error, only the
+    table's interpolation (≤ 2e-3). F is ``F_F82`` with a = ``f82_coefficient(f0, f82_tint)``;
+    ``f82_tint`` None (or 1) is Schlick's F, a = 0.
 
     ==========  ======================================================================
     Domain      ``f0`` (..., 3) linear RGB in [0, 1]; ``NoV`` (...) in [0, 1];
-                ``roughness`` perceptual r, clamped to [MIN_ROUGHNESS, 1]
+                ``roughness`` perceptual r, clamped to [MIN_ROUGHNESS, 1];
+                ``f82_tint`` (..., 3) or None
     Range       (..., 3) float32 in [0, 1]
     ==========  ======================================================================
 
     >>> bool(np.allclose(env_brdf_lut(np.ones(3), 1.0, 1.0), 0.307, atol=0.002))  # Karis: 0.45
     True
     """
-    from inkproof.gloss.dfg import dfg_lookup
+    from inkproof.gloss.dfg import dfg_lookup_abc
 
-    A, B = dfg_lookup(_f32(NoV), _clamp_roughness(roughness))
-    return np.maximum(_f32(f0) * A[..., None] + B[..., None], np.float32(0.0)).astype(np.float32)
+    A, B, C = dfg_lookup_abc(_f32(NoV), _clamp_roughness(roughness))
+    albedo = _f32(f0) * A[..., None] + B[..., None]
+    if f82_tint is not None:
+        albedo = albedo - f82_coefficient(f0, f82_tint) * C[..., None]
+    return np.maximum(albedo, np.float32(0.0)).astype(np.float32)
 
 
 def energy_compensation(f0, NoV, roughness) -> np.ndarray:
@@ -387,12 +457,13 @@ def method_spec(method: str, direct_light: bool | None = None) -> MethodSpec:
     return spec if direct_light is None else replace(spec, direct_light=bool(direct_light))
 
 
-def direct_light_term(n, v, f0, roughness, light, NoV) -> np.ndarray:
+def direct_light_term(n, v, f0, roughness, light, NoV, f82_tint=None) -> np.ndarray:
     """D · V · F · NoL · (L_light · Ω_light): the dominant light as a point light whose irradiance
     is its block's radiance times its solid angle. 0 where the normal faces away from the light.
 
     Domain: ``n``, ``v`` (N, 3) unit; ``f0`` (N, 3); ``roughness`` (N,) clamped; ``light`` a
-    ``Light``; ``NoV`` (N,) clamped to [MIN_N_DOT_V, 1]. Range: (N, 3) float32 ≥ 0.
+    ``Light``; ``NoV`` (N,) clamped to [MIN_N_DOT_V, 1]; ``f82_tint`` (N, 3) or None (Schlick's F,
+    else ``F_F82``). Range: (N, 3) float32 ≥ 0.
     """
     one = np.float32(1.0)
     l = _normalize(_f32(light.direction))
@@ -407,22 +478,25 @@ def direct_light_term(n, v, f0, roughness, light, NoV) -> np.ndarray:
     unit_normal = _dot(n, n) > np.float32(0.5)
     D = D_GGX(NoH, roughness, one_minus_NoH_squared=np.where(unit_normal, _dot(n_x_h, n_x_h), one - NoH * NoH))
     V = V_SmithGGXCorrelated(NoV, NoL, roughness)
-    F = F_Schlick(f0, VoH)
+    F = F_Schlick(f0, VoH) if f82_tint is None else F_F82(f0, f82_tint, VoH)
     irradiance = _f32(light.rgb_linear) * np.float32(light.solid_angle_sr)
     return ((D * V * NoL * lit)[..., None] * F * irradiance).astype(np.float32)
 
 
 def specular(*, normals, views, f0, roughness, environment: Environment,
              method: SpecularMethod = "paper-mip", direct_light: bool | None = None,
-             level_selection: LevelSelection = "trilinear", prefiltered=None) -> np.ndarray:
+             level_selection: LevelSelection = "trilinear", prefiltered=None, f82_tint=None) -> np.ndarray:
     """Specular radiance of metal: Cook-Torrance (Cook & Torrance 1982) with GGX, height-correlated
-    Smith and Schlick terms, lit by the environment and (per method) its dominant light.
+    Smith and the F82-tint Fresnel (``F_F82``; Schlick's where ``f82_tint`` is None or 1), lit by the
+    environment and (per method) its dominant light.
 
     Environment term, by ``method`` (module docstring)::
 
         paper-mip      environment.sample(R, level_for_roughness(r)) · env_brdf_approx(f0, NoV, r)
-        paper-mip-dfg  environment.sample(R, level_for_roughness(r)) · env_brdf_lut(f0, NoV, r)
-        split-sum      prefiltered.sample(R, r) · env_brdf_lut(f0, NoV, r) · energy_compensation(f0, NoV, r)
+        paper-mip-dfg  environment.sample(R, level_for_roughness(r)) · env_brdf_lut(f0, NoV, r, t)
+        split-sum      prefiltered.sample(R, r) · env_brdf_lut(f0, NoV, r, t) · energy_compensation(f0, NoV, r)
+
+    (t = ``f82_tint``; Karis's fit of paper-mip has no F82 channel: Schlick's F there.)
         light-only     0
 
     with R = reflect(−v, n) = 2 (n·v) n − v. Dominant light (``direct_light_term``), added by
@@ -447,7 +521,8 @@ def specular(*, normals, views, f0, roughness, environment: Environment,
     Domain      ``normals``, ``views`` (N, 3) unit vectors; ``f0`` (N, 3) linear RGB in
                 [0, 1]; ``roughness`` (N,) perceptual, clamped to [MIN_ROUGHNESS, 1];
                 ``environment`` an ``Environment`` (radiance in linear RGB); ``method``
-                a key of ``SPECULAR_METHODS``
+                a key of ``SPECULAR_METHODS``; ``f82_tint`` (N, 3) per-pixel F82 tint
+                (``f82_tint_from_nk`` of the ink) or None (Schlick)
     Range       (N, 3) float32 linear RGB radiance, ≥ 0, unbounded (HDR), same scale as
                 the environment's radiance
     ==========  ======================================================================
@@ -458,6 +533,7 @@ def specular(*, normals, views, f0, roughness, environment: Environment,
     n = _f32(normals)
     v = _f32(views)
     f0 = _f32(f0)
+    f82_tint = None if f82_tint is None else np.broadcast_to(_f32(f82_tint), f0.shape)
     roughness = _clamp_roughness(roughness)
     one = np.float32(1.0)
 
@@ -485,13 +561,13 @@ def specular(*, normals, views, f0, roughness, environment: Environment,
                 level = np.floor(np.asarray(level, np.float32) + np.float32(0.5))
             radiance = _f32(environment.sample(reflected, level))
         if spec.dfg:  # the DFG albedo, compensated for multiple scattering (energy_compensation)
-            albedo = env_brdf_lut(f0, NoV, roughness) * energy_compensation(f0, NoV, roughness)
+            albedo = env_brdf_lut(f0, NoV, roughness, f82_tint) * energy_compensation(f0, NoV, roughness)
         else:
             albedo = env_brdf_approx(f0, NoV, roughness)
         rgb_linear = radiance * albedo
 
     if spec.direct_light:
-        rgb_linear = rgb_linear + direct_light_term(n, v, f0, roughness, environment.light, NoV)
+        rgb_linear = rgb_linear + direct_light_term(n, v, f0, roughness, environment.light, NoV, f82_tint)
 
     return np.where(facing[..., None], rgb_linear, np.float32(0.0)).astype(np.float32)
 
