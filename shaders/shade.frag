@@ -3,7 +3,8 @@
 // §8–9, the equations at its top:
 //
 //   rgb_linear(p) = rgb_diffuse(p) · relief(p) + metallic(p) · specular(p; eye, environment)
-//   specular      = LD(R, r) · max(f0 · A(NoV, r) + B(NoV, r), 0)      (split sum)
+//   specular      = LD(R, r) · max(f0 · A(NoV, r) + B(NoV, r) − a · C(NoV, r), 0)   (split sum;
+//                   a = F_Schlick(f0, 1/7) (1 − t) 7⁷/6⁶ of the F82 tint t, shading.F_F82)
 //                   · (1 + f0 · (1 / (A + B) − 1))       (multiple-scattering compensation)
 //   proof(p)      = encode(clamp(rgb_linear(p)))
 //
@@ -15,7 +16,7 @@
 //     layers load, not through the kernel's 1024-node table: ≤ 2e-4 of a level apart) and
 //     .sample_level (bilinear within the face, clamp to edge,
 //     linear between the two nearest levels: cubeBilinearPadded);
-//   dfg.dfg_lookup (bilinear, clamp to edge);
+//   dfg.dfg_lookup_abc (bilinear, clamp to edge); shading.f82_coefficient;
 //   shading.relief_factor; render.finish = color/clamp.py clamp_highlights (hue | clip) +
 //     icc.transfer_encode (color/display.py DisplayModel.encode, _inverse of the profile's TRC).
 // Texels without metal (metallic = 0: dfg.GlossMaps has no entry for them) skip all gloss work.
@@ -25,6 +26,7 @@
 uniform highp usampler2D uLayers; // W × H RGBA32UI, four half pairs (packHalf2x16 order: low, high):
                                   // (diffuse r, g), (diffuse b, roughness r), (f0 r, g), (f0 b, metallic)
 uniform sampler2D uNormals;     // W × H: unit xyz, 0 (only read when uHasNormals)
+uniform sampler2D uTint;        // W × H: the F82 tint t (rgb), 1 = Schlick's F (web.layers "f82_tint")
 uniform bool uHasNormals;
 uniform ivec2 uPageSize;        // W, H texels
 uniform vec2 uMmPerTexel;       // 25.4 / dpi_x, 25.4 / dpi_y
@@ -40,7 +42,7 @@ uniform int uLevelY[16];        // first atlas row of level j
 uniform sampler2D uLevel;       // W × H R32F: PrefilteredEnvironment.level_for_roughness of each texel's
                                 // roughness (renderer.js, in float64 when the layers load: it does
                                 // not depend on the view)
-uniform sampler2D uDFG;         // dfg.dfg_table(): row j = roughness j/(N−1), column i = NoV i/(N−1)
+uniform sampler2D uDFG;         // dfg.dfg_table() (A, B, C): row j = roughness j/(N−1), column i = NoV i/(N−1)
 uniform int uDfgSize;           // N
 
 uniform int uClamp;            // 0 = hue, 1 = clip
@@ -59,6 +61,9 @@ out vec4 fragColor;
 // shading.MIN_ROUGHNESS (Filament's fp32 floor: the GGX peak stays finite), MIN_N_DOT_V (89.994°).
 const float MIN_ROUGHNESS = 0.045;
 const float MIN_N_DOT_V = 1e-4;
+// shading.F82_MU (μ̄ = 1/7, where the F82 correction peaks) and shading.F82_SCALE = 7⁷/6⁶.
+const float F82_MU = 1.0 / 7.0;
+const float F82_SCALE = 823543.0 / 46656.0;
 // shading.RELIEF_MAX: at most ~2 stops brighter than flat paper.
 const float RELIEF_MAX = 4.0;
 // shading._MIN_LENGTH: below it a view vector is replaced by (0, 0, 1).
@@ -71,8 +76,8 @@ const float LAB_EPS = 216.0 / 24389.0;
 const float LAB_KAPPA = 24389.0 / 27.0;
 const vec3 XYZ_D50 = vec3(0.9642, 1.0, 0.8249);
 
-// dfg.dfg_lookup: bilinear in the table at (NoV·(N−1), r·(N−1)), clamp to edge (x0 ≤ N − 2).
-vec2 dfgLookup(float NoV, float r) {
+// dfg.dfg_lookup_abc: bilinear in the table at (NoV·(N−1), r·(N−1)), clamp to edge (x0 ≤ N − 2).
+vec3 dfgLookup(float NoV, float r) {
     int last = uDfgSize - 1;
     float gx = clamp(NoV, 0.0, 1.0) * float(last);
     float gy = clamp(r, 0.0, 1.0) * float(last);
@@ -80,13 +85,20 @@ vec2 dfgLookup(float NoV, float r) {
     int iy = min(int(gy), last - 1);
     float wx = gx - float(ix);
     float wy = gy - float(iy);
-    vec2 t00 = texelFetch(uDFG, ivec2(ix, iy), 0).rg;
-    vec2 t10 = texelFetch(uDFG, ivec2(ix + 1, iy), 0).rg;
-    vec2 t01 = texelFetch(uDFG, ivec2(ix, iy + 1), 0).rg;
-    vec2 t11 = texelFetch(uDFG, ivec2(ix + 1, iy + 1), 0).rg;
-    vec2 top = t00 + (t10 - t00) * wx;
-    vec2 bot = t01 + (t11 - t01) * wx;
+    vec3 t00 = texelFetch(uDFG, ivec2(ix, iy), 0).rgb;
+    vec3 t10 = texelFetch(uDFG, ivec2(ix + 1, iy), 0).rgb;
+    vec3 t01 = texelFetch(uDFG, ivec2(ix, iy + 1), 0).rgb;
+    vec3 t11 = texelFetch(uDFG, ivec2(ix + 1, iy + 1), 0).rgb;
+    vec3 top = t00 + (t10 - t00) * wx;
+    vec3 bot = t01 + (t11 - t01) * wx;
     return top + (bot - top) * wy;
+}
+
+// shading.f82_coefficient: a = F_Schlick(f0, μ̄) · (1 − t) · 7⁷/6⁶ (0 for t = 1: Schlick's F)
+vec3 f82Coefficient(vec3 f0, vec3 tint) {
+    float m = 1.0 - F82_MU;
+    float m5 = (m * m) * (m * m) * m;
+    return (f0 + (1.0 - f0) * m5) * (1.0 - tint) * F82_SCALE;
 }
 
 // Cube root of x > 0 (np.cbrt) without pow() or a division: the reciprocal cube root r = x^(−1/3)
@@ -233,11 +245,13 @@ vec3 shade(ivec2 texel) {
         int l1 = min(l0 + 1, lastLevel);
         rad += (cubeBilinearPadded(uEnv, face, st, uLevelSize[l1], uLevelY[l1]) - rad) * frac;
     }
-    // --- directional albedo f0·A + B (DFG table, Karis 2013) -----------------------------------
-    vec2 AB = dfgLookup(NoV, r);
+    // --- directional albedo f0·A + B − a·C (DFG table, Karis 2013; the F82 tint's C) -----------
+    vec3 ABC = dfgLookup(NoV, r);
     vec3 f0 = vec3(f0rg, f0b_metallic.x);
+    vec3 a82 = f82Coefficient(f0, texelFetch(uTint, texel, 0).rgb);
     // multiple-scattering compensation 1 + f0·(1/E_ss − 1), E_ss = A + B (shading.energy_compensation)
-    vec3 spec = rad * max(f0 * AB.x + AB.y, vec3(0.0)) * (1.0 + f0 * (1.0 / max(AB.x + AB.y, 1e-4) - 1.0));
+    vec3 spec = rad * max(f0 * ABC.x + ABC.y - a82 * ABC.z, vec3(0.0))
+              * (1.0 + f0 * (1.0 / max(ABC.x + ABC.y, 1e-4) - 1.0));
     return diffuse + metallic * spec;
 }
 

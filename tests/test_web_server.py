@@ -486,7 +486,7 @@ def test_layers_decode_to_the_static_layers_within_float16_precision(srv):
     n = h * w
     g = static.gloss
     got = {}
-    for name, channels in (("diffuse", 4), ("f0_metallic", 4), ("roughness", 1)):
+    for name, channels in (("diffuse", 4), ("f0_metallic", 4), ("roughness", 1), ("f82_tint", 4)):
         status, headers, body = request(srv, "GET", f"/api/layer/{name}")
         assert status == 200 and headers["X-Inkproof-Shape"] == f"{h},{w},{channels}"
         got[name] = f16(body, (h, w, channels)).reshape(n, channels)
@@ -498,9 +498,12 @@ def test_layers_decode_to_the_static_layers_within_float16_precision(srv):
     bare = np.ones(n, bool)
     bare[g.index] = False
     assert bare.any() and np.all(got["f0_metallic"][bare] == 0) and np.all(got["roughness"][bare] == 1)
+    # the card's Gold has n + ik: its F82 tint where the metal is, 1 (Schlick) elsewhere
+    np.testing.assert_allclose(got["f82_tint"][g.index, :3], g.f82_tint, rtol=F16_RTOL, atol=F16_ATOL)
+    assert np.all(got["f82_tint"][bare] == 1) and (g.f82_tint < 1).any()
     assert request(srv, "GET", "/api/layer/normals")[0] == 404  # flat paper: no normal layer
     status, _, body = request(srv, "GET", "/api/dfg")
-    np.testing.assert_allclose(f16(body, (dfg.DFG_SIZE, dfg.DFG_SIZE, 2)), dfg.dfg_table(), rtol=F16_RTOL,
+    np.testing.assert_allclose(f16(body, (dfg.DFG_SIZE, dfg.DFG_SIZE, dfg.DFG_CHANNELS)), dfg.dfg_table(), rtol=F16_RTOL,
                                atol=F16_ATOL)
 
 

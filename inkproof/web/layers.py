@@ -230,7 +230,7 @@ def layer_arrays(static) -> dict[str, np.ndarray | None]:
     """The static layers of ``render.StaticLayers`` as float16 textures (module docstring).
 
     Domain: a ``StaticLayers``. Range: {"diffuse": H×W×4, "f0_metallic": H×W×4, "roughness": H×W×1,
-    "normals": H×W×4 or None}, little-endian float16, C-contiguous; the sparse gloss maps scattered
+    "f82_tint": H×W×4 (the F82 tint, 1 where Schlick's F), "normals": H×W×4 or None}, little-endian float16, C-contiguous; the sparse gloss maps scattered
     by ``gloss.index``; values beyond ±65504 clipped (never inf).
     """
     h, w = static.job.shape
@@ -243,13 +243,16 @@ def layer_arrays(static) -> dict[str, np.ndarray | None]:
     f0m[g.index, 3] = g.metallic
     rough = np.ones((n, 1), np.float32)
     rough[g.index, 0] = g.roughness
+    tint = np.ones((n, 4), np.float32)  # the F82 tint (shading.F_F82); 1 = Schlick's F
+    if g.f82_tint is not None:
+        tint[g.index, :3] = g.f82_tint
     normals = None
     if static.normals is not None:
         normals = np.zeros((n, 4), np.float32)
         normals[:, :3] = static.normals.reshape(n, 3)
         normals = _f16(normals.reshape(h, w, 4))
     return {"diffuse": _f16(diffuse.reshape(h, w, 4)), "f0_metallic": _f16(f0m.reshape(h, w, 4)),
-            "roughness": _f16(rough.reshape(h, w, 1)), "normals": normals}
+            "roughness": _f16(rough.reshape(h, w, 1)), "f82_tint": _f16(tint.reshape(h, w, 4)), "normals": normals}
 
 
 def display_encode(display: str) -> dict:
@@ -349,7 +352,7 @@ def scene(static, inks: dict, *, version: int, job_name: str, separations_on: di
     max_r = float(g.roughness.max()) if g.count else None
     plan = dfg.plan_up_to(face, max_r)
     layers = {name: {"url": f"api/layer/{name}", "channels": ch}
-              for name, ch in (("diffuse", 4), ("f0_metallic", 4), ("roughness", 1))}
+              for name, ch in (("diffuse", 4), ("f0_metallic", 4), ("roughness", 1), ("f82_tint", 4))}
     layers["normals"] = {"url": "api/layer/normals", "channels": 4} if static.normals is not None else None
     return {
         "version": version,
@@ -366,7 +369,7 @@ def scene(static, inks: dict, *, version: int, job_name: str, separations_on: di
         "max_roughness": max_r,
         "face_size": int(face),
         "prefilter_plan": [dataclasses.asdict(lv) for lv in plan],
-        "dfg": {"url": "api/dfg", "size": int(dfg.DFG_SIZE)},
+        "dfg": {"url": "api/dfg", "size": int(dfg.DFG_SIZE), "channels": int(dfg.DFG_CHANNELS)},
         "inks": ink_summary(inks),
         "ink_overrides": ink_overrides,
         "separations": list(static.job.names),

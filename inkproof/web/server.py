@@ -633,10 +633,10 @@ class ViewServer:
                 return 200, data, OCTET, {"X-Inkproof-Version": str(version),
                                           "X-Inkproof-Shape": ",".join(str(v) for v in shape)}
             if path == "/api/dfg":
-                from inkproof.gloss.dfg import DFG_SIZE, dfg_table
+                from inkproof.gloss.dfg import DFG_CHANNELS, DFG_SIZE, dfg_table
                 if self._dfg_bytes is None:
                     self._dfg_bytes = np.ascontiguousarray(dfg_table().astype("<f2")).tobytes()
-                return 200, self._dfg_bytes, OCTET, {"X-Inkproof-Shape": f"{DFG_SIZE},{DFG_SIZE},2"}
+                return 200, self._dfg_bytes, OCTET, {"X-Inkproof-Shape": f"{DFG_SIZE},{DFG_SIZE},{DFG_CHANNELS}"}
             if path.startswith("/api/environment/"):
                 from inkproof.gloss.environment import preset_names
                 name = path[len("/api/environment/"):]

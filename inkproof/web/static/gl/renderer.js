@@ -217,7 +217,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
   // State
   // ------------------------------------------------------------------------------------------
   const state = {
-    scene: null, layers: null, normals: null, dfg: null, encode: null, encodeTable: null,
+    scene: null, layers: null, normals: null, tint: null, dfg: null, encode: null, encodeTable: null,
     tiles: null, pageMesh: null, fullPageMesh: null, levelsRead: null,
     n0: 0, plan: [], alphas: [0], boxLevels: [], geometry: new Map(), atlas: null, layout: null,
     frameInput: null, band: null, bandKey: '', clippedLights: [], clippedFrameSize: null, clippedDirty: false,
@@ -234,23 +234,24 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
   // Static data: DFG table, layers, encode, cube chain
   // ------------------------------------------------------------------------------------------
   async function loadDfg(sc) {
+    // (A, B, C): Schlick's split sum and the F82-tint channel (dfg.dfg_table, shade.frag dfgLookup)
     const size = sc.dfg.size;
     const buf = await fetchBinary(sc.dfg.url);
-    if (buf.byteLength !== size * size * 2 * 2) {
-      throw new Error(`inkproof renderer: DFG table is ${buf.byteLength} bytes, expected ${size}×${size}×2 float16`);
+    if (buf.byteLength !== size * size * 3 * 2) {
+      throw new Error(`inkproof renderer: DFG table is ${buf.byteLength} bytes, expected ${size}×${size}×3 float16`);
     }
     dropTexture(state.dfg);
     // float32 (SwiftShader fetches it faster than float16)
     const halves = halfToFloat32(new Uint16Array(buf));
-    state.dfg = texture(size, size, gl.RG32F, gl.RG, gl.FLOAT, halves);
+    state.dfg = texture(size, size, gl.RGB32F, gl.RGB, gl.FLOAT, halves);
     state.dfg.size = size;
   }
 
   async function loadLayers(sc) {
     const { width, height } = sc;
     const specs = sc.layers;
-    const want = { diffuse: 4, f0_metallic: 4, roughness: 1, normals: 4 };
-    for (const k of ['diffuse', 'f0_metallic', 'roughness']) {
+    const want = { diffuse: 4, f0_metallic: 4, roughness: 1, f82_tint: 4, normals: 4 };
+    for (const k of ['diffuse', 'f0_metallic', 'roughness', 'f82_tint']) {
       if (!specs[k]) throw new Error(`inkproof renderer: scene has no ${k} layer`);
     }
     const names = Object.keys(want).filter((k) => specs[k]);
@@ -267,9 +268,11 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     });
     dropTexture(state.layers);
     dropTexture(state.normals);
+    dropTexture(state.tint);
     gl.bindTexture(gl.TEXTURE_2D, null);
     state.layers = texture(width, height, gl.RGBA32UI, gl.RGBA_INTEGER, gl.UNSIGNED_INT,
       packLayers(halves.diffuse, halves.f0_metallic, halves.roughness, width * height));
+    state.tint = texture(width, height, gl.RGBA16F, gl.RGBA, gl.HALF_FLOAT, halves.f82_tint);
     state.normals = halves.normals ? texture(width, height, gl.RGBA16F, gl.RGBA, gl.HALF_FLOAT, halves.normals) : null;
     state.tiles = metalTiles(halves.f0_metallic, halves.roughness, width, height, TILE);
     state.roughHalves = state.tiles.roughness;
@@ -634,7 +637,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     const ys = new Int32Array(MAX_LEVELS);
     lay.sizes.forEach((v, i) => { sizes[i] = v; ys[i] = lay.ys[i]; });
     const textures = [['uLayers', state.layers], ['uNormals', state.normals || state.dfg], ['uEnv', state.atlas],
-      ['uDFG', state.dfg], ['uEncode', state.encodeTable || state.dfg], ['uLevel', state.level]];
+      ['uDFG', state.dfg], ['uEncode', state.encodeTable || state.dfg], ['uLevel', state.level], ['uTint', state.tint]];
     rectPass('shade', state.page, [sc.width, sc.height], mesh, textures, (u) => {
       gl.uniform1i(u.uHasNormals, state.normals ? 1 : 0);
       gl.uniform2i(u.uPageSize, sc.width, sc.height);
