@@ -169,7 +169,8 @@ def main(argv=None) -> int:
         truth_env = scene.environment(truth_face)
         views = {vm: scene.views(vm) for vm in ("per-pixel", "directional")}
         truth = reference.reference_specular(normals=scene.normals, views=views["per-pixel"], f0=scene.f0,
-                                             roughness=scene.roughness, environment=truth_env)
+                                             roughness=scene.roughness, environment=truth_env,
+                                             f82_tint=scene.f82_tint)
         lab_truth = reference.scene_lab(scene, truth)
         extra["reference_s"] = round(time.perf_counter() - t0, 2)
         progress.advance(task)
@@ -190,7 +191,7 @@ def main(argv=None) -> int:
                                 else PAGE_A4[0] * PAGE_A4[1], 3), np.float32) for k, p in pixels.items()}
         scene_px = kernel.gloss_pixels(index=np.arange(scene.roughness.size), positions_mm=scene.positions_mm,
                                        f0=scene.f0, roughness=scene.roughness, metallic=np.ones_like(scene.roughness),
-                                       normals=scene.normals)
+                                       normals=scene.normals, f82_tint=scene.f82_tint)
         rough = scene.roughness >= 0.2
         task = progress.add_task("methods × settings", total=len(configs))
         for cfg in configs:

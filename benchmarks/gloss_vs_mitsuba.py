@@ -7,8 +7,8 @@ accuracy scene) over roughness {0.05, 0.1, 0.2, 0.35, 0.5, 0.7} × view {0°, 30
 x–z plane, towards +x) × environment {the presets studio, studio_bulbs, office, overcast, and the
 cube of the 8-bit webcam frame examples/frames/webcam-head-left.jpg}, each at a ``--face`` cube
 (default 128). Mitsuba (``inkproof.gloss.mitsuba_reference``: ``envmap`` from the same cube,
-``radiancemeter`` at the eye, ``path`` integrator, the same D, G₂, Schlick F and the
-multiple-scattering factor as the shading) gives the truth; per cell:
+``radiancemeter`` at the eye, ``path`` integrator, the same D, G₂, the F82-tint F of gold's n + ik
+and the multiple-scattering factor as the shading) gives the truth; per cell:
 
 * ``ratio_reference`` / ``ratio_default``: luminance (Rec. 709 Y) of the exact reference
   (``reference.reference_specular``) and of the default method (``split-sum``,
@@ -21,9 +21,15 @@ Also: speed against accuracy of every shading method (``paper-mip`` — the pape
 ``light-only``, and the default) with Mitsuba as the truth: ΔE00 mean / p95 over the grid and the
 shade time (``kernel.add_gloss``, 512 × 384 fully metallic gold, best of several frames; the live
 target is ≤ 6 ms on an idle 2-core machine), and whether the default is on the edge (no method both
-faster and more accurate). Full mode: Schlick against the conductor Fresnel of the ink's n + ik —
-Mitsuba with the exact conductor F as the truth, ΔE00 of Mitsuba-with-Schlick (the best any Schlick
-shading can do) per cell.
+faster and more accurate), each method with Schlick's F and with the F82 tint, against Mitsuba with
+the exact conductor Fresnel of the ink's n + ik (same G₂ and compensation) for gold and silver.
+
+Fresnel (every cell, gold and silver — the shipped inks' n + ik): ``de00_{ink}_{schlick,f82}``, the
+default split sum with Schlick's F on f0 and with the F82 tint against Mitsuba with the exact
+conductor F (same G₂, same compensation); ``de00_{ink}_rc_{schlick,f82}``, the single-scatter exact
+reference with either F against Mitsuba's own ``roughconductor`` (eta, k of the ink; separable
+Smith G, no compensation: its G differs from ours for both, so the difference between the two is
+the Fresnel's).
 
 Targets (issue #12): reference within 2 % of Mitsuba; default within 0.9–1.1 for r ≤ 0.5 with
 ΔE00 mean ≤ 1.0, p95 ≤ 2.5. ``--quick``: studio and the webcam frame, 64² cubes, fewer samples
@@ -62,6 +68,11 @@ GOLD = reference.SCENE_INKS["gold"]
 #: Gold n + ik at 650 / 550 / 450 nm (R, G, B), Johnson & Christy 1972 (profiles/inks/metallic.toml).
 GOLD_ETA = (0.156, 0.424, 1.383)
 GOLD_K = (3.602, 2.472, 1.915)
+#: The inks of the Fresnel comparison: (diffuse Lab, f0, metal_fraction), eta, k — aluminium for silver
+#: ink, McPeak et al. 2015 (profiles/inks/metallic.toml).
+FRESNEL_INKS = {"gold": (GOLD, GOLD_ETA, GOLD_K),
+                "silver": (reference.SCENE_INKS["silver"], (1.246, 0.789, 0.489), (6.852, 5.852, 4.778))}
+GOLD_TINT = tuple(float(t) for t in shading.f82_tint_from_nk(GOLD_ETA, GOLD_K))
 REC709_Y = np.array([0.2126, 0.7152, 0.0722])
 #: The other shading methods, charted against the default for speed and accuracy (Mitsuba the truth).
 OTHER_METHODS = ("paper-mip", "paper-mip-dfg", "light-only")
@@ -75,13 +86,14 @@ def environments(names, face: int):
             yield name, environment_from_preset(name, face_size=face)
 
 
-def displayed_lab(spec_rgb: np.ndarray) -> np.ndarray:
-    """CIELAB of the gold patch as displayed (``reference.scene_lab``) for specular (N, 3)."""
+def displayed_lab(spec_rgb: np.ndarray, ink=GOLD) -> np.ndarray:
+    """CIELAB of the ink's patch (gold by default) as displayed (``reference.scene_lab``) for
+    specular (N, 3)."""
     from inkproof.color.icc import lab_to_display
 
     n = len(spec_rgb)
-    diffuse = lab_to_display(np.float32([GOLD[0]]), "sRGB").astype(np.float32)
-    patch = types.SimpleNamespace(rgb_diffuse=np.repeat(diffuse, n, 0), metallic=np.full(n, GOLD[2], np.float32))
+    diffuse = lab_to_display(np.float32([ink[0]]), "sRGB").astype(np.float32)
+    patch = types.SimpleNamespace(rgb_diffuse=np.repeat(diffuse, n, 0), metallic=np.full(n, ink[2], np.float32))
     return reference.scene_lab(patch, np.asarray(spec_rgb, np.float32))
 
 
@@ -90,19 +102,32 @@ def view_vector(theta_deg: float) -> np.ndarray:
     return np.array([np.sin(t), 0.0, np.cos(t)], np.float32)
 
 
-def measure(env, patch, *, spp: int, passes: int, conductor: bool) -> list[dict]:
-    f0 = np.float32(GOLD[1])
+def measure(env, patch, *, spp: int, passes: int, fresnel_spp: int) -> list[dict]:
     rows = []
     views = np.array([view_vector(t) for t in VIEWS_DEG])
+    n = len(views)
+    flat = np.tile(np.float32([0, 0, 1]), (n, 1))
+    tint = np.tile(np.float32(GOLD_TINT), (n, 1))
     for r in ROUGHNESS:
-        n = len(views)
-        args = dict(normals=np.tile(np.float32([0, 0, 1]), (n, 1)), views=views, f0=np.tile(f0, (n, 1)),
-                    roughness=np.full(n, r, np.float32))
+        rough = np.full(n, r, np.float32)
+        shaded = {}
+        for ink, (spec, eta, k) in FRESNEL_INKS.items():
+            f0s = np.tile(np.float32(spec[1]), (n, 1))
+            t = np.tile(shading.f82_tint_from_nk(eta, k), (n, 1))
+            args = dict(normals=flat, views=views, f0=f0s, roughness=rough)
+            for fresnel, ft in (("schlick", None), ("f82", t)):
+                shaded[ink, fresnel] = shading.specular(**args, environment=env, method="split-sum", f82_tint=ft)
+                shaded[ink, "rc", fresnel] = reference.reference_specular(**args, environment=env, f82_tint=ft,
+                                                                          multiple_scattering=False)
+                for m in OTHER_METHODS:
+                    shaded[ink, m, fresnel] = shading.specular(**args, environment=env, method=m, f82_tint=ft)
+        args = dict(normals=flat, views=views, f0=np.tile(np.float32(GOLD[1]), (n, 1)), roughness=rough, f82_tint=tint)
         ref = reference.reference_specular(**args, environment=env)
-        default = shading.specular(**args, environment=env, method="split-sum")
-        others = {m: shading.specular(**args, environment=env, method=m) for m in OTHER_METHODS}
+        default = shaded["gold", "f82"]
         for i, theta in enumerate(VIEWS_DEG):
-            truth, se = patch.radiance(view=views[i], roughness=r, f0=f0, spp=spp, passes=passes, seed=i)
+            # the truth with the shading's own terms (F82 tint of gold)
+            truth, se = patch.radiance(view=views[i], roughness=r, f0=GOLD[1], bsdf="f82", tint=GOLD_TINT,
+                                       spp=spp, passes=passes, seed=i)
             row = {"roughness": r, "view_deg": theta, "mitsuba_Y": float(truth @ REC709_Y),
                    "noise": float((se @ REC709_Y) / max(truth @ REC709_Y, 1e-12)),
                    "ratio_reference": float(ref[i] @ REC709_Y / (truth @ REC709_Y)),
@@ -110,27 +135,37 @@ def measure(env, patch, *, spp: int, passes: int, conductor: bool) -> list[dict]
             lab = displayed_lab(np.stack([truth, default[i], ref[i]]))
             row["de00_default"] = float(reference.delta_e00(lab[1], lab[0]))
             row["de00_reference"] = float(reference.delta_e00(lab[2], lab[0]))
-            for m, spec in others.items():
-                row[f"de00_{m}"] = float(reference.delta_e00(displayed_lab(spec[i][None])[0], lab[0]))
-            if conductor:
-                exact, _ = patch.radiance(view=views[i], roughness=r, bsdf="conductor", eta=GOLD_ETA, k=GOLD_K,
-                                          spp=spp, passes=passes, seed=i)
-                lab = displayed_lab(np.stack([exact, truth]))
-                row["de00_schlick_vs_conductor"] = float(reference.delta_e00(lab[1], lab[0]))
-                row["ratio_schlick_vs_conductor"] = float(truth @ REC709_Y / (exact @ REC709_Y))
+            for ink, (spec, eta, k) in FRESNEL_INKS.items():
+                exact, _ = patch.radiance(view=views[i], roughness=r, f0=spec[1], bsdf="conductor", eta=eta, k=k,
+                                          spp=fresnel_spp, passes=passes, seed=i)
+                rc, _ = patch.radiance(view=views[i], roughness=r, bsdf="roughconductor", eta=eta, k=k,
+                                       spp=fresnel_spp, passes=passes, seed=i)
+                lab_exact, lab_rc = displayed_lab(np.stack([exact, rc]), spec)
+                for fresnel in ("schlick", "f82"):
+                    lab_f = displayed_lab(np.stack([shaded[ink, fresnel][i], shaded[ink, "rc", fresnel][i]]), spec)
+                    row[f"de00_{ink}_{fresnel}"] = float(reference.delta_e00(lab_f[0], lab_exact))
+                    row[f"ratio_{ink}_{fresnel}"] = float(shaded[ink, fresnel][i] @ REC709_Y / (exact @ REC709_Y))
+                    row[f"de00_{ink}_rc_{fresnel}"] = float(reference.delta_e00(lab_f[1], lab_rc))
+                    for m in OTHER_METHODS:
+                        row[f"de00_{ink}_{m}_{fresnel}"] = float(reference.delta_e00(
+                            displayed_lab(shaded[ink, m, fresnel][i][None], spec)[0], lab_exact))
             rows.append(row)
     return rows
 
 
-def shade_ms(face: int, repeats: int, method: str = "split-sum") -> float:
+def shade_ms(face: int, repeats: int, method: str = "split-sum", f82: bool = True) -> float:
     """Best ms per frame of ``kernel.add_gloss`` (fully metallic gold, 512 × 384, the prefilter
-    excluded: it is per environment)."""
+    excluded: it is per environment), with gold's F82 tint or (``f82=False``) Schlick's F."""
+    import dataclasses
+
     from live_fps import page_pixels  # benchmarks/live_fps.py: the gold test page
 
     from _common import best_of
 
     env = environment_from_frame(reference.default_frame(), face_size=face)
     px = page_pixels(384, 512, 72.0)
+    px = dataclasses.replace(px, f82_tint=np.ascontiguousarray(
+        np.broadcast_to(np.float32(GOLD_TINT)[:, None], (3, px.count))) if f82 else None)
     buf = np.zeros((384 * 512, 3), np.float32)
     eye = (-149.0, 141.0, 647.0)
     kernel.add_gloss(buf, px, env, eye, method=method)
@@ -150,6 +185,7 @@ def main(argv=None) -> int:
     face = args.face or (64 if quick else 128)
     names = ("studio", WEBCAM) if quick else PRESETS + (WEBCAM,)
     spp, passes = (4096, 4) if quick else (8192, 8)
+    fresnel_spp = 1024 if quick else 4096
     console = Console(stderr=True)
     rows = []
     start = time.perf_counter()
@@ -159,14 +195,18 @@ def main(argv=None) -> int:
         for name, env in environments(names, face):
             progress.update(task, description=f"{name} ({face}²)")
             patch = mitsuba_reference.MitsubaPatch(env.levels[0])
-            for row in measure(env, patch, spp=spp, passes=passes, conductor=not quick):
+            for row in measure(env, patch, spp=spp, passes=passes, fresnel_spp=fresnel_spp):
                 rows.append({"environment": name, "face": face, **row})
             progress.advance(task)
-    ms = {m: shade_ms(face, 3 if quick else 10, m) for m in ("split-sum",) + OTHER_METHODS}
-    speed = [{"method": m, "shade_ms_512x384": ms[m],
-              "de00_mean": float(np.mean([r["de00_default" if m == "split-sum" else f"de00_{m}"] for r in rows])),
-              "de00_p95": float(np.percentile([r["de00_default" if m == "split-sum" else f"de00_{m}"] for r in rows], 95))}
-             for m in ms]
+    speed = []
+    for m in ("split-sum",) + OTHER_METHODS:
+        for fresnel in ("f82", "schlick"):
+            ms = shade_ms(face, 3 if quick else 10, m, f82=fresnel == "f82")
+            key = lambda ink: f"de00_{ink}_{fresnel}" if m == "split-sum" else f"de00_{ink}_{m}_{fresnel}"  # noqa: E731
+            de = [r[key(ink)] for r in rows for ink in FRESNEL_INKS]
+            speed.append({"method": m, "fresnel": fresnel, "shade_ms_512x384": ms,
+                          "shade_ms_per_mpx": ms / (512 * 384 / 1e6),
+                          "de00_mean": float(np.mean(de)), "de00_p95": float(np.percentile(de, 95))})
     for row in speed:
         row["on_edge"] = not any(o["shade_ms_512x384"] <= row["shade_ms_512x384"] and o["de00_mean"] < row["de00_mean"]
                                  for o in speed if o is not row)
@@ -205,19 +245,24 @@ def main(argv=None) -> int:
         "default_de00_r_le_0.5_mean": round(float(np.mean([r["de00_default"] for r in low])), 3),
         "default_de00_r_le_0.5_p95": round(float(np.percentile([r["de00_default"] for r in low], 95)), 3),
         "mitsuba_noise_max": round(float(max(r["noise"] for r in rows)), 4),
-        "shade_ms_512x384": round(ms["split-sum"], 3),
-        "methods": {r["method"]: {"shade_ms_512x384": round(r["shade_ms_512x384"], 3),
-                                  "de00_mean": round(r["de00_mean"], 3), "de00_p95": round(r["de00_p95"], 3),
-                                  "on_edge": r["on_edge"]} for r in speed},
-        "default_on_edge": next(r["on_edge"] for r in speed if r["method"] == "split-sum"),
+        "shade_ms_512x384": round(next(r["shade_ms_512x384"] for r in speed
+                                       if r["method"] == "split-sum" and r["fresnel"] == "f82"), 3),
+        "methods": {f"{r['method']}/{r['fresnel']}": {
+            "shade_ms_512x384": round(r["shade_ms_512x384"], 3), "shade_ms_per_mpx": round(r["shade_ms_per_mpx"], 2),
+            "de00_mean": round(r["de00_mean"], 3), "de00_p95": round(r["de00_p95"], 3),
+            "on_edge": r["on_edge"]} for r in speed},
+        "default_on_edge": next(r["on_edge"] for r in speed if r["method"] == "split-sum" and r["fresnel"] == "f82"),
         "seconds": round(seconds, 1),
     }
-    if not quick:
-        sc = np.array([r["de00_schlick_vs_conductor"] for r in rows])
-        summary["schlick_vs_conductor_de00_mean"] = round(float(sc.mean()), 3)
-        summary["schlick_vs_conductor_de00_p95"] = round(float(np.percentile(sc, 95)), 3)
-        summary["schlick_vs_conductor_ratio_min"] = round(float(min(r["ratio_schlick_vs_conductor"] for r in rows)), 3)
-        summary["schlick_vs_conductor_ratio_max"] = round(float(max(r["ratio_schlick_vs_conductor"] for r in rows)), 3)
+    for ink in FRESNEL_INKS:  # the default split sum against Mitsuba with the exact conductor Fresnel
+        for fresnel in ("schlick", "f82"):
+            de = np.array([r[f"de00_{ink}_{fresnel}"] for r in rows])
+            rc = np.array([r[f"de00_{ink}_rc_{fresnel}"] for r in rows])
+            summary[f"fresnel_{ink}_{fresnel}_de00_mean"] = round(float(de.mean()), 3)
+            summary[f"fresnel_{ink}_{fresnel}_de00_p95"] = round(float(np.percentile(de, 95)), 3)
+            summary[f"fresnel_{ink}_{fresnel}_de00_max"] = round(float(de.max()), 3)
+            summary[f"fresnel_{ink}_{fresnel}_vs_roughconductor_de00_mean"] = round(float(rc.mean()), 3)
+            summary[f"fresnel_{ink}_{fresnel}_vs_roughconductor_de00_p95"] = round(float(np.percentile(rc, 95)), 3)
     print(json.dumps(summary))
     return 0
 
@@ -232,14 +277,18 @@ def _chart(rows, speed, path: Path) -> None:
     fig, axes = plt.subplots(1, len(VIEWS_DEG) + 1, figsize=(4 * (len(VIEWS_DEG) + 1), 3.6))
     ax = axes[-1]
     for r in speed:
-        ax.errorbar(r["shade_ms_512x384"], r["de00_mean"], yerr=[[0], [r["de00_p95"] - r["de00_mean"]]], fmt="o",
-                    capsize=3, color="C3" if r["method"] == "split-sum" else "C0")
-        ax.annotate(r["method"] + (" (default)" if r["method"] == "split-sum" else ""),
+        default = r["method"] == "split-sum" and r["fresnel"] == "f82"
+        ax.errorbar(r["shade_ms_512x384"], r["de00_mean"], yerr=[[0], [r["de00_p95"] - r["de00_mean"]]],
+                    fmt="o" if r["fresnel"] == "f82" else "s", capsize=3, color="C3" if default else "C0",
+                    mfc="none" if r["fresnel"] == "schlick" else None)
+        ax.annotate(f"{r['method']} {r['fresnel']}" + (" (default)" if default else ""),
                     (r["shade_ms_512x384"], r["de00_mean"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
     ax.axvline(6.0, color="k", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("shade ms, 512 × 384 (live target 6 ms)")
-    ax.set_ylabel("ΔE00 vs Mitsuba (mean, bar to p95)")
-    ax.set_title("speed against accuracy")
+    ax.set_ylabel("ΔE00 vs Mitsuba, exact conductor F (mean, bar to p95)")
+    ax.set_title("speed against accuracy (gold + silver)")
     axes = axes[:-1]
     for ax in axes[1:]:
         ax.sharey(axes[0])

@@ -82,7 +82,15 @@ def page_pixels(rows: int, cols: int, dpi: float, coverage: float = 1.0, seed: i
     return kernel.gloss_pixels(index=index, positions_mm=pixel_positions_mm((rows, cols), (dpi, dpi), index),
                                f0=np.tile(np.float32(GOLD_F0), (n, 1)),
                                roughness=np.full(n, GOLD_ROUGHNESS, np.float32),
-                               metallic=np.full(n, 0.7, np.float32))
+                               metallic=np.full(n, 0.7, np.float32),
+                               f82_tint=np.tile(shading_f82_tint_gold(), (n, 1)))
+
+
+def shading_f82_tint_gold() -> np.ndarray:
+    """The shipped Gold's F82 tint (its n + ik, reference.SCENE_NK): the page shades as proofs do."""
+    from inkproof.gloss import reference, shading
+
+    return shading.f82_tint_from_nk(*reference.SCENE_NK["gold"])
 
 
 def face_for_gloss(pixels: kernel.GlossPixels) -> int:

@@ -90,6 +90,49 @@ class TestAgainstMitsuba:
         assert 0.9 <= ratio <= 1.1
 
 
+#: Aluminium (the silver ink's pigment), McPeak et al. 2015, as profiles/inks/metallic.toml lists it.
+SILVER_ETA, SILVER_K = (1.246, 0.789, 0.489), (6.852, 5.852, 4.778)
+SILVER_F0 = np.float32(reference.SCENE_INKS["silver"][1])
+
+
+class TestConductorFresnelAgainstMitsuba:
+    """The F82 tint against Schlick where it matters: silver (aluminium dips 0.11 below Schlick near
+    82°), rough and at grazing view, against Mitsuba with the exact conductor Fresnel of n + ik."""
+
+    @pytest.fixture(scope="class")
+    def uniform(self):
+        # a uniform room isolates the Fresnel: the integral over the whole lobe, no lighting detail
+        env = environment_from_cube(np.ones((6, 8, 8, 3), np.float32), source="uniform")
+        return env, mitsuba_reference.MitsubaPatch(env.levels[0], width=256)
+
+    @pytest.mark.parametrize("r, theta", [(0.5, 75.0), (0.35, 80.0)])
+    def test_f82_split_sum_is_closer_to_the_exact_conductor_than_schlick(self, uniform, r, theta):
+        env, patch = uniform
+        v = view(theta)
+        exact, se = patch.radiance(view=v, roughness=r, f0=SILVER_F0, bsdf="conductor", eta=SILVER_ETA,
+                                   k=SILVER_K, spp=8192, passes=4)
+        tint = shading.f82_tint_from_nk(SILVER_ETA, SILVER_K)[None]
+        args = dict(normals=np.float32([[0, 0, 1]]), views=v[None], f0=SILVER_F0[None], roughness=np.float32([r]),
+                    environment=env, method="split-sum")
+        f82 = shading.specular(**args, f82_tint=tint)[0]
+        schlick = shading.specular(**args)[0]
+        err_f82 = np.abs(f82 / exact - 1).max()
+        err_schlick = np.abs(schlick / exact - 1).max()
+        assert (se / exact).max() < 0.005
+        # measured: Schlick 3.7 % (75°) and 7.7 % (80°) high in red, F82 within 0.8 %
+        assert err_f82 < 0.02 and err_schlick > 2 * err_f82
+
+    def test_f82_mitsuba_bsdf_is_the_shadings_f82(self, uniform):
+        # the same terms in both: Mitsuba's F82 plugin against the split sum (uniform light: LD = 1)
+        env, patch = uniform
+        v = view(70)
+        tint = shading.f82_tint_from_nk(SILVER_ETA, SILVER_K)
+        mi, _ = patch.radiance(view=v, roughness=0.5, f0=SILVER_F0, bsdf="f82", tint=tuple(tint), spp=8192, passes=4)
+        ours = shading.specular(normals=np.float32([[0, 0, 1]]), views=v[None], f0=SILVER_F0[None],
+                                roughness=np.float32([0.5]), environment=env, method="split-sum", f82_tint=tint[None])[0]
+        np.testing.assert_allclose(ours, mi, rtol=0.01)
+
+
 def test_uniform_environment_agrees_with_the_white_furnace():
     # Uniform radiance 1, white metal: Mitsuba with the compensation reflects 1 (± noise), without
     # it the single-scatter albedo E_ss = A + B — both as the shading says.

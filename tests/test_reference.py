@@ -143,7 +143,8 @@ def measured():
     scene = accuracy_scene()
     env = scene.environment(64)
     views = scene.views()
-    args = dict(normals=scene.normals, views=views, f0=scene.f0, roughness=scene.roughness, environment=env)
+    args = dict(normals=scene.normals, views=views, f0=scene.f0, roughness=scene.roughness, environment=env,
+                f82_tint=scene.f82_tint)
     lab_ref = scene_lab(scene, reference_specular(**args))
     rough = scene.roughness >= 0.2
     out = {}

@@ -21,8 +21,10 @@ BSDFs (``bsdf=``):
                   (Heitz 2014, eq. 99, = V · 4 NoV NoL), Schlick's F on f0, and (by default) the
                   multiple-scattering factor ``shading.energy_compensation`` at NoV — "Mitsuba
                   run with the same terms": it checks the integral, not the model;
+``"f82"``         the same with the F82-tint Fresnel (``shading.F_F82``, tint per channel): the
+                  shading's own F for an ink with a complex index;
 ``"conductor"``   the same with the exact conductor Fresnel of the complex index n + ik per
-                  channel (``shading.F_Conductor``);
+                  channel (``shading.F_Conductor``, here in scalar complex arithmetic);
 ``"roughconductor"``  Mitsuba's own plugin (GGX, eta/k per channel, ``sample_visible``); its
                   masking is the separable Smith G₁ · G₁, not the height-correlated one.
 
@@ -75,6 +77,7 @@ def _register(mi) -> None:
             self.fresnel = str(props["fresnel"]) if "fresnel" in props else "schlick"
             self.eta = [float(props[f"eta_{c}"]) if f"eta_{c}" in props else 1.0 for c in "rgb"]
             self.k = [float(props[f"k_{c}"]) if f"k_{c}" in props else 0.0 for c in "rgb"]
+            self.tint = [float(props[f"tint_{c}"]) if f"tint_{c}" in props else 1.0 for c in "rgb"]
             self.ms = bool(props["ms"]) if "ms" in props else False
             self.roughness = math.sqrt(self.alpha)
             self.distr = mi.MicrofacetDistribution(mi.MicrofacetType.GGX, self.alpha, True)
@@ -87,12 +90,15 @@ def _register(mi) -> None:
             return 0.5 * (-1.0 + math.sqrt(1.0 + self.alpha * self.alpha * tan2))
 
         def _fresnel(self, cos):
+            mu = min(max(cos, 0.0), 1.0)
             if self.fresnel == "conductor":
-                from inkproof.gloss.shading import F_Conductor
-
-                F = F_Conductor(np.array(self.eta), np.array(self.k), cos)
-                return mi.Color3f(float(F[0]), float(F[1]), float(F[2]))
-            c = (1.0 - min(max(cos, 0.0), 1.0)) ** 5
+                return mi.Color3f(*[_conductor(e, kk, mu) for e, kk in zip(self.eta, self.k)])
+            c = (1.0 - mu) ** 5
+            if self.fresnel == "f82":  # shading.F_F82
+                m = 1.0 - 1.0 / 7.0
+                s82 = mu * (1.0 - mu) ** 6 * 7.0 ** 7 / 6.0 ** 6
+                return mi.Color3f(*[min(max(f + (1.0 - f) * c - (f + (1.0 - f) * m ** 5) * (1.0 - t) * s82, 0.0), 1.0)
+                                    for f, t in zip(self.f0, self.tint)])
             return mi.Color3f(*[f + (1.0 - f) * c for f in self.f0])
 
         def _f_cos(self, wi, wo):
@@ -153,6 +159,18 @@ def _register(mi) -> None:
     mi.register_bsdf("inkproof_ggx", lambda props: InkproofGGX(props))
 
 
+def _conductor(n: float, k: float, cos: float) -> float:
+    """Unpolarised Fresnel reflectance of n + ik at incidence cosine ``cos`` in complex arithmetic
+    (Born & Wolf §14.2; the same value as ``shading.F_Conductor``, scalar, no numpy per sample)."""
+    import cmath
+
+    eta = complex(n, k)
+    cos_t = cmath.sqrt(1.0 - (1.0 - cos * cos) / (eta * eta))
+    rs = (cos - eta * cos_t) / (cos + eta * cos_t)
+    rp = (eta * cos - cos_t) / (eta * cos + cos_t)
+    return 0.5 * (abs(rs) ** 2 + abs(rp) ** 2)
+
+
 def equirect_from_cube(faces: np.ndarray, width: int = EQUIRECT_WIDTH) -> np.ndarray:
     """(width/2, width, 3) float32 radiance: the cube (6, n, n, 3) looked up at the texel containing
     each pixel centre's direction, in Mitsuba's envmap parametrisation (module docstring)."""
@@ -181,16 +199,21 @@ class MitsubaPatch:
         self.mi = _mi()
         self.bitmap = self.mi.Bitmap(np.ascontiguousarray(equirect_from_cube(faces, width)))
 
-    def _bsdf(self, kind: str, alpha: float, f0, eta, k) -> dict:
+    def _bsdf(self, kind: str, alpha: float, f0, eta, k, tint=(1.0, 1.0, 1.0)) -> dict:
         if kind == "roughconductor":
             return {"type": "roughconductor", "distribution": "ggx", "alpha": float(alpha),
                     "sample_visible": True,
                     "eta": {"type": "rgb", "value": [float(x) for x in eta]},
                     "k": {"type": "rgb", "value": [float(x) for x in k]}}
-        props = {"type": "inkproof_ggx", "alpha": float(alpha), "fresnel": kind if kind == "conductor" else "schlick",
+        if kind not in ("schlick", "f82", "conductor"):
+            raise ValueError(f"unknown bsdf {kind!r}: schlick, f82, conductor or roughconductor")
+        props = {"type": "inkproof_ggx", "alpha": float(alpha), "fresnel": kind,
                  "ms": bool(self._ms)}
         for c, value in zip("rgb", np.broadcast_to(np.asarray(f0, float), 3)):
             props[f"f0_{c}"] = float(value)
+        if kind == "f82":
+            for c, t in zip("rgb", tint):
+                props[f"tint_{c}"] = float(t)
         if kind == "conductor":
             for c, e, kk in zip("rgb", eta, k):
                 props[f"eta_{c}"] = float(e)
@@ -198,7 +221,7 @@ class MitsubaPatch:
         return props
 
     def radiance(self, *, view, roughness: float, f0=(1.0, 1.0, 1.0), bsdf: str = "schlick",
-                 eta=(1.0, 1.0, 1.0), k=(0.0, 0.0, 0.0), spp: int = 1024, passes: int = 4,
+                 eta=(1.0, 1.0, 1.0), k=(0.0, 0.0, 0.0), tint=(1.0, 1.0, 1.0), spp: int = 1024, passes: int = 4,
                  seed: int = 0, multiple_scattering: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Reflected radiance (3,) linear RGB towards ``view`` from the patch of perceptual
         ``roughness`` (α = r², floored as ``shading`` floors r), and its standard error (3,).
@@ -216,7 +239,7 @@ class MitsubaPatch:
             "type": "scene",
             "integrator": {"type": "path", "max_depth": 2},
             "emitter": {"type": "envmap", "bitmap": self.bitmap},
-            "patch": {"type": "rectangle", "bsdf": self._bsdf(bsdf, alpha, f0, eta, k)},
+            "patch": {"type": "rectangle", "bsdf": self._bsdf(bsdf, alpha, f0, eta, k, tint)},
             "sensor": {"type": "radiancemeter", "origin": origin, "direction": (-v).tolist(),
                        "film": {"type": "hdrfilm", "width": 1, "height": 1, "rfilter": {"type": "box"},
                                 "pixel_format": "rgb"},

@@ -202,6 +202,12 @@ SCENE_INKS = {
     "gold": ((49.9, 1.7, 23.8), (0.957, 0.792, 0.408), 0.7),
     "silver": ((58.4, -0.8, -1.5), (0.904, 0.916, 0.922), 0.7),
 }
+#: Their metals' complex index n + ik (R, G, B at 650 / 550 / 450 nm; metallic.toml): the scene
+#: shades them with the F82 tint (``shading.f82_tint_from_nk``) as ``inkproof proof`` does.
+SCENE_NK = {
+    "gold": ((0.156, 0.424, 1.383), (3.602, 2.472, 1.915)),
+    "silver": ((1.246, 0.789, 0.489), (6.852, 5.852, 4.778)),
+}
 #: Eye of the scene: the viewer slightly left of and above the screen centre (mm), as
 #: examples/frames/webcam-head-left.jpg puts it.
 SCENE_EYE_MM = (-149.0, 141.0, 647.0)
@@ -218,7 +224,7 @@ class Scene:
 
     ``positions_mm``, ``normals`` (N, 3); ``f0`` (N, 3); ``roughness``, ``metallic`` (N,);
     ``rgb_diffuse`` (N, 3) display-linear sRGB; ``eye_mm`` (3,); ``frame_bgr`` the webcam frame
-    the environments are built from.
+    the environments are built from; ``f82_tint`` (N, 3) the inks' F82 tint.
     """
 
     shape: tuple[int, int]
@@ -230,6 +236,7 @@ class Scene:
     rgb_diffuse: np.ndarray
     eye_mm: np.ndarray
     frame_bgr: np.ndarray
+    f82_tint: np.ndarray | None = None
 
     def environment(self, face_size: int) -> Environment:
         """The scene's environment at ``face_size`` (the paper's webcam construction)."""
@@ -284,11 +291,13 @@ def accuracy_scene(*, shape: tuple[int, int] = (48, 64), frame_bgr: np.ndarray |
     lab = np.array([SCENE_INKS[k][0] for k in names], np.float32)
     f0s = np.array([SCENE_INKS[k][1] for k in names], np.float32)
     metal = np.array([SCENE_INKS[k][2] for k in names], np.float32)
+    tints = np.array([shading.f82_tint_from_nk(*SCENE_NK[k]) for k in names], np.float32)
     rgb_ink = lab_to_display(lab, "sRGB").astype(np.float32)
     return Scene(
         shape=(h, w), positions_mm=positions, normals=normals.reshape(-1, 3), f0=f0s[ink],
         roughness=roughness, metallic=metal[ink], rgb_diffuse=rgb_ink[ink],
-        eye_mm=np.asarray(eye_mm, np.float32), frame_bgr=default_frame() if frame_bgr is None else frame_bgr)
+        eye_mm=np.asarray(eye_mm, np.float32), frame_bgr=default_frame() if frame_bgr is None else frame_bgr,
+        f82_tint=tints[ink])
 
 
 def scene_lab(scene: Scene, specular_rgb: np.ndarray, *, display: str = "sRGB") -> np.ndarray:

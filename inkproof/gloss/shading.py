@@ -243,7 +243,7 @@ def F_Conductor(n, k, cos_theta) -> np.ndarray:
 
 
 #: μ̄ = cos θ at which the F82-tint Fresnel meets the conductor's exactly: 1/7 (θ ≈ 81.8°), where
-#: μ (1 − μ)⁶, the shape of its correction, peaks (Hoffman 2019; Kutz et al. 2021, §3.1.1).
+#: μ (1 − μ)⁶, the shape of its correction, peaks (Hoffman 2019; Kutz et al. 2021).
 F82_MU = np.float32(1.0 / 7.0)
 #: 1 / (μ̄ (1 − μ̄)⁶) = 7⁷ / 6⁶: normalises the correction to 1 at μ̄.
 F82_SCALE = np.float32(7.0 ** 7 / 6.0 ** 6)
@@ -252,7 +252,7 @@ F82_SCALE = np.float32(7.0 ** 7 / 6.0 ** 6)
 def f82_tint_from_nk(n, k) -> np.ndarray:
     """The F82 tint of a conductor of complex index n + ik per channel: t = F(μ̄) / F_Schlick(f0, μ̄)
     with F the exact conductor Fresnel (``F_Conductor``), f0 = F(1), μ̄ = ``F82_MU`` — so that
-    ``F_F82`` equals F at normal incidence, at μ̄ and at grazing incidence (Kutz et al. 2021, §3.1.1).
+    ``F_F82`` equals F at normal incidence, at μ̄ and at grazing incidence (Kutz et al. 2021).
 
     ==========  ======================================================================
     Domain      ``n``, ``k`` (..., 3) ≥ 0 per channel (R, G, B)
@@ -274,7 +274,7 @@ def f82_tint_from_nk(n, k) -> np.ndarray:
 
 
 def f82_coefficient(f0, f82_tint) -> np.ndarray:
-    """a of ``F_F82``: a = F_Schlick(f0, μ̄) · (1 − t) · 7⁷/6⁶ (Kutz et al. 2021, eq. 3.2); 0 where
+    """a of ``F_F82``: a = F_Schlick(f0, μ̄) · (1 − t) · 7⁷/6⁶ (Kutz et al. 2021); 0 where
     t = 1 (Schlick). Domain: ``f0``, ``f82_tint`` (..., 3). Range: (..., 3) float32."""
     f0 = _f32(f0)
     m = np.float32(1.0) - F82_MU
