@@ -33,7 +33,8 @@ the Fresnel's).
 
 Targets (issue #12): reference within 2 % of Mitsuba; default within 0.9–1.1 for r ≤ 0.5 with
 ΔE00 mean ≤ 1.0, p95 ≤ 2.5. ``--quick``: studio and the webcam frame, 64² cubes, fewer samples
-(≈ 1 min). Writes ``DIR/gloss_vs_mitsuba.csv`` and ``.png`` (ratio against roughness per view),
+(≈ 1 min of CPU). ``--face``, ``--spp``, ``--passes``, ``--fresnel-spp`` override the mode's cube size and
+sample counts (the full grid on a loaded machine). Writes ``DIR/gloss_vs_mitsuba.csv`` and ``.png`` (ratio against roughness per view),
 prints a table and one JSON object as the last line. Needs the bench extra (matplotlib, mitsuba).
 """
 
@@ -177,6 +178,9 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     parser.add_argument("--face", type=int, default=None)
+    parser.add_argument("--spp", type=int, default=None, help="Mitsuba samples per pass for the truth")
+    parser.add_argument("--passes", type=int, default=None, help="independent Mitsuba passes per cell")
+    parser.add_argument("--fresnel-spp", type=int, default=None, help="samples per pass, Fresnel cells")
     args = parser.parse_args(argv)
     require_matplotlib(__file__)
     if not mitsuba_reference.available():
@@ -186,6 +190,8 @@ def main(argv=None) -> int:
     names = ("studio", WEBCAM) if quick else PRESETS + (WEBCAM,)
     spp, passes = (4096, 4) if quick else (8192, 8)
     fresnel_spp = 1024 if quick else 4096
+    spp, passes = args.spp or spp, args.passes or passes
+    fresnel_spp = args.fresnel_spp or fresnel_spp
     console = Console(stderr=True)
     rows = []
     start = time.perf_counter()
@@ -234,6 +240,7 @@ def main(argv=None) -> int:
     de = np.array([r["de00_default"] for r in rows])
     summary = {
         "benchmark": "gloss_vs_mitsuba", "quick": quick, "face": face, "samples": spp * passes,
+        "fresnel_samples": fresnel_spp * passes,
         "environments": list(names), "cells": len(rows),
         "reference_max_abs_rel_error": round(float(ref_err.max()), 4),
         "reference_within_2pct_share": round(float((ref_err <= 0.02).mean()), 3),
