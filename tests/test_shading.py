@@ -824,3 +824,42 @@ class TestShaderConstantsMatchPython:
         twin, python = self.TWINS[name]
         assert twin in comment, f"the comment above {name} in shade.frag must name its Python twin {twin}"
         assert np.float32(glsl) == pytest.approx(float(python), rel=1e-6)
+
+
+class TestGlossMapsCarryTheF82Tint:
+    """gloss_maps: the F82 tint per pixel from the inks' n + ik (coverage-weighted), None when no
+    metallic ink has a complex index (Schlick's F, exactly as before)."""
+
+    @staticmethod
+    def job(*planes):
+        from pathlib import Path
+
+        from inkproof.job import Job, Separation
+
+        return Job(tuple(Separation(name, np.asarray(c, np.float32)) for name, c in planes), (300.0, 300.0),
+                   Path("test.tif"))
+
+    GOLD = dict(kind="metallic", lab_d50=(49.9, 1.7, 23.8), metal_f0=(0.957, 0.792, 0.408),
+                metal_n=(0.156, 0.424, 1.383), metal_k=(3.602, 2.472, 1.915), metal_fraction=0.7, roughness=0.2)
+
+    def test_tint_is_the_inks_where_it_lies_and_mixed_by_metal_weight(self):
+        from inkproof.gloss.maps import gloss_maps
+        from inkproof.inks import Ink
+
+        plain = dict(self.GOLD, metal_n=None, metal_k=None)
+        inks = {"Gold": Ink("Gold", **self.GOLD), "Plain": Ink("Plain", **plain)}
+        gold = np.array([[1.0, 0.0, 0.5]])
+        other = np.array([[0.0, 1.0, 0.5]])
+        g = gloss_maps(self.job(("Gold", gold), ("Plain", other)), inks)
+        t = f82_tint_from_nk(self.GOLD["metal_n"], self.GOLD["metal_k"])
+        np.testing.assert_allclose(g.f82_tint[0], t, rtol=1e-6)           # gold alone
+        np.testing.assert_allclose(g.f82_tint[1], 1.0, rtol=1e-6)         # the ink without n + ik
+        np.testing.assert_allclose(g.f82_tint[2], (t + 1) / 2, rtol=1e-6)  # equal metal weights
+
+    def test_no_complex_index_anywhere_is_schlick(self):
+        from inkproof.gloss.maps import gloss_maps
+        from inkproof.inks import Ink
+
+        plain = dict(self.GOLD, metal_n=None, metal_k=None)
+        g = gloss_maps(self.job(("Plain", np.ones((2, 2)))), {"Plain": Ink("Plain", **plain)})
+        assert g.f82_tint is None
