@@ -181,6 +181,10 @@ def main(argv=None) -> int:
     parser.add_argument("--spp", type=int, default=None, help="Mitsuba samples per pass for the truth")
     parser.add_argument("--passes", type=int, default=None, help="independent Mitsuba passes per cell")
     parser.add_argument("--fresnel-spp", type=int, default=None, help="samples per pass, Fresnel cells")
+    parser.add_argument("--envs", default=None, help="comma-separated subset of the mode's environments")
+    parser.add_argument("--merge", type=Path, nargs="+", default=None,
+                        help="no rendering: the rows of these CSVs (runs over disjoint --envs), then the "
+                             "speed measurement, summary and chart")
     args = parser.parse_args(argv)
     require_matplotlib(__file__)
     if not mitsuba_reference.available():
@@ -188,6 +192,11 @@ def main(argv=None) -> int:
     quick = args.quick
     face = args.face or (64 if quick else 128)
     names = ("studio", WEBCAM) if quick else PRESETS + (WEBCAM,)
+    if args.envs:
+        names = tuple(n for n in args.envs.split(",") if n)
+        unknown = [n for n in names if n not in PRESETS + (WEBCAM,)]
+        if unknown:
+            raise SystemExit(f"gloss_vs_mitsuba.py: unknown environment(s) {unknown}")
     spp, passes = (4096, 4) if quick else (8192, 8)
     fresnel_spp = 1024 if quick else 4096
     spp, passes = args.spp or spp, args.passes or passes
@@ -195,10 +204,16 @@ def main(argv=None) -> int:
     console = Console(stderr=True)
     rows = []
     start = time.perf_counter()
+    if args.merge:
+        for path in args.merge:
+            with open(path, newline="") as fh:
+                rows += [{k: (v if k == "environment" else float(v)) for k, v in row.items()} for row in csv.DictReader(fh)]
+        names = tuple(dict.fromkeys(r["environment"] for r in rows))
+        face = int(rows[0]["face"])
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), console=console) as progress:
-        task = progress.add_task("Mitsuba vs gloss", total=len(names))
-        for name, env in environments(names, face):
+        task = progress.add_task("Mitsuba vs gloss", total=0 if args.merge else len(names))
+        for name, env in environments(() if args.merge else names, face):
             progress.update(task, description=f"{name} ({face}²)")
             patch = mitsuba_reference.MitsubaPatch(env.levels[0])
             for row in measure(env, patch, spp=spp, passes=passes, fresnel_spp=fresnel_spp):
