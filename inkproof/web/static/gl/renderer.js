@@ -241,9 +241,11 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       throw new Error(`inkproof renderer: DFG table is ${buf.byteLength} bytes, expected ${size}×${size}×3 float16`);
     }
     dropTexture(state.dfg);
-    // float32 (SwiftShader fetches it faster than float16)
-    const halves = halfToFloat32(new Uint16Array(buf));
-    state.dfg = texture(size, size, gl.RGB32F, gl.RGB, gl.FLOAT, halves);
+    // float32 RGBA (SwiftShader fetches it faster than float16 or a three-channel format)
+    const abc = halfToFloat32(new Uint16Array(buf));
+    const rgba = new Float32Array(size * size * 4);
+    for (let i = 0; i < size * size; i++) rgba.set(abc.subarray(3 * i, 3 * i + 3), 4 * i);
+    state.dfg = texture(size, size, gl.RGBA32F, gl.RGBA, gl.FLOAT, rgba);
     state.dfg.size = size;
   }
 
@@ -272,7 +274,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     gl.bindTexture(gl.TEXTURE_2D, null);
     state.layers = texture(width, height, gl.RGBA32UI, gl.RGBA_INTEGER, gl.UNSIGNED_INT,
       packLayers(halves.diffuse, halves.f0_metallic, halves.roughness, width * height));
-    state.tint = texture(width, height, gl.RGBA16F, gl.RGBA, gl.HALF_FLOAT, halves.f82_tint);
+    state.tint = texture(width, height, gl.RGBA32F, gl.RGBA, gl.FLOAT, halfToFloat32(halves.f82_tint));
     state.normals = halves.normals ? texture(width, height, gl.RGBA16F, gl.RGBA, gl.HALF_FLOAT, halves.normals) : null;
     state.tiles = metalTiles(halves.f0_metallic, halves.roughness, width, height, TILE);
     state.roughHalves = state.tiles.roughness;
