@@ -99,3 +99,15 @@ vec4 cubeBilinearPadded4(sampler2D atlas, int face, vec2 st, int n, int y0) {
 vec3 cubeBilinearPadded(sampler2D atlas, int face, vec2 st, int n, int y0) {
     return cubeBilinearPadded4(atlas, face, st, n, y0).rgb;
 }
+
+// The part of display-linear rgb above display white that bloom spreads (color/bloom.py steps 2–3,
+// excess_over_white and the BLOOM_MAX_EXCESS cap): rgb⁺ · max(Y − 1, 0) / Y, rgb⁺ = max(rgb, 0),
+// Y = lumRow · rgb⁺ (display white = 1), scaled down so that its Y is at most maxExcess.
+// bloom.frag (its input) and shade.frag uPass 2 (what it takes away) both use it.
+vec3 bloomExcess(vec3 rgb, vec3 lumRow, float maxExcess) {
+    vec3 pos = max(rgb, vec3(0.0));
+    float y = dot(pos, lumRow);
+    if (!(y > 1.0)) return vec3(0.0);
+    vec3 e = pos * ((y - 1.0) / y);
+    return e * min(1.0, maxExcess / max(dot(e, lumRow), 1e-30));
+}

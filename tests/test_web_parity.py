@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import dataclasses
+
 import colour
 import cv2
 import numpy as np
@@ -22,6 +24,7 @@ import pytest
 
 from chromium import launch, require_chromium
 from inkproof import render
+from inkproof.color.bloom import BLOOM_DEFAULT
 from inkproof.gloss.environment import environment_from_frame, load_environment
 from inkproof.gloss.light import recover_frame
 from inkproof.output import quantize
@@ -48,6 +51,11 @@ EYE_MOVED = (-200.0, 150.0, 400.0)
 #: amount within this of the Python renderer's change (the same scene, the same two eyes).
 MIN_GOLD_CHANGE_DE00 = 3.0
 CHANGE_AGREEMENT_DE00 = 1.0
+
+
+#: Bloom's glare must change the paper around the gold by at least this mean ΔE00 in the Python
+#: renderer for the bloom comparisons to mean anything (bright disc, centre eye: 7.1, measured).
+MIN_BLOOM_PAPER_DE00 = 3.0
 
 
 #: A synthetic HDR room for the hue clamp: an equirect map, dim (0.05) but for a disc of radius 12°
@@ -97,12 +105,12 @@ def server(frame_png):
     srv.stop()
 
 
-def page_pixels(srv: ViewServer, eye, name: str, *, freeze: bool = True) -> np.ndarray:
+def page_pixels(srv: ViewServer, eye, name: str, *, freeze: bool = True, query: str = "") -> np.ndarray:
     """The page's canvas (RGB uint8, H×W×3) for a fixed eye, one canvas pixel per layer texel, the
     environment the frozen frame (or, without ``freeze``, the scene's environment); fails with the
     page's console when no report comes."""
     eye_arg = ",".join(f"{v:g}" for v in eye)
-    url = f"{srv.url}?{'freeze=1&' if freeze else ''}eye={eye_arg}&scale=1&report={name}"
+    url = f"{srv.url}?{'freeze=1&' if freeze else ''}eye={eye_arg}&scale=1&report={name}{query}"
     with launch(url) as browser:
         try:
             # the page posts the pixels, then its report (or only a report when it fails)
@@ -199,8 +207,9 @@ class TestWebGLMatchesPythonRenderer:
         # …and the moved view is itself a faithful render, not just a different one
         assert_within_budget(parity_figures(delta_e00(gpu_b, ref_b), mask), "moved eye")
 
-    def test_hdr_environment_with_highlights_over_white_matches_through_the_hue_clamp(self, bright_hdr):
+    def test_hdr_environment_with_highlights_over_white_matches_through_bloom_and_the_hue_clamp(self, bright_hdr):
         srv = _serve(None, env=str(bright_hdr))  # no frame, no camera: the page shows the --env map
+        # (the default --bloom: the glare of the gold above white is compared on the paper too)
         try:
             assert srv.scene()["environment"] == "file"
             gpu = page_pixels(srv, EYE_CENTRE, "parity-hdr", freeze=False)
@@ -230,3 +239,38 @@ class TestWebGLMatchesPythonRenderer:
         assert saved.parent == tmp_path and saved.suffix == ".png"
         print(f"saved proof vs page: {figures}")
         assert_within_budget(figures, "saved proof against the page")
+
+
+def _python_with_bloom(srv: ViewServer, environment, eye, strength: float) -> np.ndarray:
+    static = srv.static
+    static = dataclasses.replace(static, settings=dataclasses.replace(static.settings, bloom=strength))
+    return quantize(render.finish(static, render.render_view(static, environment, eye)), 8)
+
+
+class TestBloomOnThePage:
+    """The page's bloom passes (shaders/bloom.frag, shade.frag uPass 2) against color/bloom.py,
+    which `inkproof proof` applies: the glare over the paper around gold above display white."""
+
+    def test_bloom_0_turns_the_glare_off_and_the_page_control_turns_it_on_as_in_python(self, bright_hdr):
+        srv = _serve(None, env=str(bright_hdr), bloom=0)
+        try:
+            assert srv.scene()["bloom"]["strength"] == 0.0
+            environment = load_environment(str(bright_hdr), face_size=srv.scene()["face_size"])
+            ref_off = _python_with_bloom(srv, environment, EYE_CENTRE, 0.0)
+            ref_on = _python_with_bloom(srv, environment, EYE_CENTRE, BLOOM_DEFAULT)
+            mask = metal_mask(srv)
+            glare = delta_e00(ref_on, ref_off)[~mask]
+            assert glare.mean() >= MIN_BLOOM_PAPER_DE00, f"the glare changes the paper by only {glare.mean():.2f}"
+            gpu_off = page_pixels(srv, EYE_CENTRE, "bloom-off", freeze=False)
+            gpu_on = page_pixels(srv, EYE_CENTRE, "bloom-on", freeze=False, query=f"&bloom={BLOOM_DEFAULT:g}")
+        finally:
+            srv.stop()
+        off = parity_figures(delta_e00(gpu_off, ref_off), mask)
+        on = parity_figures(delta_e00(gpu_on, ref_on), mask)
+        paper_on = delta_e00(gpu_on, ref_on)[~mask]
+        print(f"bloom off (--bloom 0): {off}; on (page control): {on}, paper {paper_on.mean():.3f}; "
+              f"python glare on paper {glare.mean():.2f}")
+        assert_within_budget(off, "--bloom 0")
+        assert_within_budget(on, "bloom turned on by the page's control")
+        assert paper_on.mean() <= PARITY_MEAN_DE00 and np.percentile(paper_on, 95) <= PARITY_P95_DE00
+        assert np.any(gpu_on != gpu_off), "the page's bloom control changed nothing"

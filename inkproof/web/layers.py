@@ -336,6 +336,17 @@ def capture_size(face_size: int) -> dict:
     return {"capture_width": width, "capture_height": width * 3 // 4, "capture_fps": CAPTURE_FPS}
 
 
+def bloom_json(settings) -> dict:
+    """The scene's ``bloom`` block: the strength (``--bloom``) and color/bloom.py's constants, so
+    that the page's bloom passes (shaders/bloom.frag) use the very numbers ``inkproof proof`` does."""
+    from inkproof.color import bloom
+
+    return {"strength": float(settings.bloom), "sigma_mm": [float(v) for v in bloom.BLOOM_SIGMA_MM],
+            "weights": [float(v) for v in bloom.BLOOM_WEIGHTS], "max_excess": float(bloom.BLOOM_MAX_EXCESS),
+            "min_sigma_px": float(bloom.MIN_SIGMA_PX),
+            "luminance_row": [float(v) for v in bloom.display_luminance_row(settings.display)]}
+
+
 def scene(static, inks: dict, *, version: int, job_name: str, separations_on: dict[str, bool],
           environment: str, webcam: bool, frozen_frame: bool, default_eye_mm, ink_overrides: dict,
           camera: dict, light_grid: tuple[int, int]) -> dict:
@@ -360,6 +371,7 @@ def scene(static, inks: dict, *, version: int, job_name: str, separations_on: di
         "display": static.settings.display,
         "clamp": static.settings.clamp,
         "view_model": static.settings.view_model,
+        "bloom": bloom_json(static.settings),
         "gloss_method": static.settings.gloss_method,
         "layers": layers,
         "metal_fraction_of_page": float(g.coverage_fraction()),

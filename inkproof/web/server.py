@@ -182,9 +182,9 @@ class ViewServer:
         self._base_job = job
         self._normals = normals
         self._frozen = frame
-        # the page has no bloom pass yet (docs/model.md §9.1): its proofs and their Python reference
-        # are made without it, so that what is saved is what is shown
-        self.settings = dataclasses.replace(render_settings(opts), bloom=0.0)
+        # --bloom as `inkproof proof` takes it: the page's bloom passes (shaders/bloom.frag) show
+        # it, its own control can change it, and a saved proof is made with what is shown
+        self.settings = render_settings(opts)
         self._library = InkLibrary.load(self.settings.ink_files)
         self._library.resolve(job.names, source=job.source)  # unknown inks: InkError before serving
         self._overrides: dict[str, dict] = {}
@@ -509,6 +509,9 @@ class ViewServer:
             raise InputError(f"clamp must be hue or clip, got {clamp!r}")
         if view_model not in ("per-pixel", "directional"):
             raise InputError(f"view_model must be per-pixel or directional, got {view_model!r}")
+        bloom = body.get("bloom", static.settings.bloom)
+        if isinstance(bloom, bool) or not isinstance(bloom, (int, float)) or not 0 <= bloom <= 1:
+            raise InputError(f"bloom must be a number from 0 (off) to 1, got {bloom!r}")
         with self._track_lock:
             has_frame, eye_now = self._last_frame is not None, self._eye_mm
         spec = body.get("environment") or ("webcam" if has_frame or body.get("frame") else scene["environment"])
@@ -520,9 +523,9 @@ class ViewServer:
             raise InputError(f"eye_mm must be three numbers (mm), got {eye!r}")
         env = self._environment(spec, body.get("frame"))
         view_static = dataclasses.replace(static, settings=dataclasses.replace(
-            static.settings, clamp=clamp, view_model=view_model))
+            static.settings, clamp=clamp, view_model=view_model, bloom=float(bloom)))
         setup = ViewSetup(env, tuple(float(v) for v in eye), str(body.get("eye_source") or "viewer (inkproof view)"))
-        extra = {"clamp": clamp, "view_model": view_model, "environment_option": spec,
+        extra = {"clamp": clamp, "view_model": view_model, "bloom": float(bloom), "environment_option": spec,
                  "webcam": "browser camera" if spec == "webcam" else None, "scene_version": scene["version"]}
         stem = Path(str(static.job.source)).stem
         with self._save_lock:

@@ -44,6 +44,7 @@ const state = {
   grabber: null,             // FrameGrabber: the one CPU copy of each camera frame
   viewModel: 'per-pixel',
   clamp: 'hue',
+  bloom: 0,                  // glare strength (color/bloom.py; scene.bloom.strength = --bloom)
   fit: false,
   inks: {},                  // name → { roughness, f0, metal_fraction } of each metallic ink
   separations: {},           // name → shown
@@ -77,6 +78,8 @@ async function main() {
   state.scene = scene;
   state.viewModel = scene.view_model;
   state.clamp = scene.clamp;
+  state.bloom = scene.bloom ? scene.bloom.strength : 0;
+  if (state.switches.bloom != null) state.bloom = state.switches.bloom;
   state.eye = [...scene.default_eye_mm];
   for (const [name, ink] of Object.entries(scene.inks)) {
     if (ink.metallic) state.inks[name] = { roughness: ink.roughness, f0: [...ink.f0], metal_fraction: ink.metal_fraction };
@@ -375,6 +378,7 @@ const handlers = {
   },
   viewModel: (value) => { state.viewModel = value; },
   clamp: (value) => { state.clamp = value; },
+  bloom: (value) => { if (Number.isFinite(value) && value >= 0 && value <= 1) state.bloom = value; },
   fit: (on) => { state.fit = on; layoutCanvas(); },
   async saveProof() {
     try {
@@ -414,7 +418,7 @@ const handlers = {
 /** The body of POST /api/save-proof: what is on the screen now. */
 function proofRequest() {
   const body = {
-    eye_mm: state.eye, view_model: state.viewModel, clamp: state.clamp,
+    eye_mm: state.eye, view_model: state.viewModel, clamp: state.clamp, bloom: state.bloom,
     eye_source: { camera: 'head tracking (browser camera)', pointer: 'mouse / touch', fixed: 'fixed' }[state.eyeSource],
   };
   if (state.environment === 'webcam' || state.environment === 'frame') {
@@ -437,7 +441,7 @@ function refreshControls() {
     selected: state.environment,
   });
   ui.setViewSettings({
-    viewModel: state.viewModel, clamp: state.clamp, frozen: state.frozen,
+    viewModel: state.viewModel, clamp: state.clamp, bloom: state.bloom, frozen: state.frozen,
     freezeEnabled: state.camera === 'on' || state.eyeSource === 'pointer',
   });
 }
@@ -488,7 +492,7 @@ function frame(now) {
     state.pointerEyes.push([...state.eye]);
   }
   // no scale: the renderer fits the page to the canvas, which layoutCanvas sized to the page
-  const { ms } = state.renderer.render({ eye_mm: state.eye, clamp: state.clamp, viewModel: state.viewModel });
+  const { ms } = state.renderer.render({ eye_mm: state.eye, clamp: state.clamp, viewModel: state.viewModel, bloom: state.bloom });
   state.frames += 1;
   push(state.renderMs, ms);
   push(state.frameTimes, now);
@@ -572,6 +576,7 @@ async function report(pixels, now) {
     environment: state.environment,
     view_model: state.viewModel,
     clamp: state.clamp,
+    bloom: state.bloom,
     frozen: state.frozen,
     frames_posted: state.poster?.posted ?? 0,
     frames_answered: state.poster?.answered ?? 0,

@@ -25,6 +25,7 @@ function numbers(text, count, what) {
  *                   for MS milliseconds of capture time from the first, then report, with the
  *                   series as `track`
  *                   (no camera: after `frames` rendered frames, with an empty series)
+ *   bloom=S         the glare strength at start, as the page's Glare control sets it (0: off)
  *   pointer=fx,fy;… with report: after the first frame, move the pointer to these fractions of
  *                   the view area, one per rendered frame (synthetic PointerEvents through the
  *                   page's own listener); the eye after each goes into the report as `pointer_eyes`
@@ -41,6 +42,7 @@ export function readSwitches(search) {
     frames: 30,
     track: null,
     pointer: [],
+    bloom: null,
   };
   if (q.has('eye')) sw.eye = numbers(q.get('eye'), 3, 'eye');
   if (q.has('canvas')) {
@@ -57,6 +59,11 @@ export function readSwitches(search) {
     const n = Number(q.get('frames'));
     if (!Number.isInteger(n) || n < 1) throw new Error(`test switch frames=${q.get('frames')}: expected a whole number ≥ 1`);
     sw.frames = n;
+  }
+  if (q.has('bloom')) {
+    const b = Number(q.get('bloom'));
+    if (!(q.get('bloom') !== '' && b >= 0 && b <= 1)) throw new Error(`test switch bloom=${q.get('bloom')}: expected a strength from 0 to 1`);
+    sw.bloom = b;
   }
   if (q.has('pointer')) {
     sw.pointer = q.get('pointer').split(';').filter(Boolean).map((p) => numbers(p, 2, 'pointer'));

@@ -70,9 +70,11 @@ export function setEnvironmentChoices({ webcam, frame, presets, file, uploaded, 
   select.value = selected;
 }
 
-export function setViewSettings({ viewModel, clamp, frozen, freezeEnabled }) {
+export function setViewSettings({ viewModel, clamp, bloom, frozen, freezeEnabled }) {
   $('view-model').value = viewModel;
   $('clamp').value = clamp;
+  $('bloom').value = String(bloom);
+  $('bloom-value').value = bloom > 0 ? bloom.toFixed(2) : 'off';
   $('freeze').checked = frozen;
   $('freeze').disabled = !freezeEnabled;
 }
@@ -189,6 +191,11 @@ export function bindControls(handlers) {
   });
   $('view-model').addEventListener('change', (e) => handlers.viewModel(e.target.value));
   $('clamp').addEventListener('change', (e) => handlers.clamp(e.target.value));
+  $('bloom').addEventListener('input', (e) => {
+    const v = Number(e.target.value);
+    $('bloom-value').value = v > 0 ? v.toFixed(2) : 'off';
+    handlers.bloom(v);
+  });
   $('save-proof').addEventListener('click', () => handlers.saveProof());
   $('save-inks').addEventListener('click', () => handlers.saveInks());
   $('fit').addEventListener('change', (e) => handlers.fit(e.target.checked));

@@ -298,3 +298,43 @@ export function encodeCurves(enc) {
   }
   return { kind: 0, types, params, knee, table: null };
 }
+
+// color/bloom.py _gaussian's plan for each glare term of a width × height page at `dpi`, from the
+// scene's `bloom` block (the Python constants: sigma_mm, min_sigma_px): the downsampling factor
+// (doubled while σ / 2f ≥ min_sigma_px and the half-size image keeps ≥ 4 px on its short side),
+// the small image's size (max(1, ⌊w / f⌋) × max(1, ⌊h / f⌋), cv2.INTER_AREA), σ there, and the
+// kernel cv2.GaussianBlur uses for it: ksize = round(8σ + 1) | 1 taps (CV_32F), weights
+// exp(−x² / 2σ²) normalised (cv2.getGaussianKernel, float64). A kernel longer than 129 taps is
+// folded onto the reflection period 2n of the image (BORDER_REFLECT repeats with it), which keeps
+// the sum exact; one still longer (a page only a few px thick) is refused.
+export function bloomTerms(width, height, dpi, bloom) {
+  const pitch = Math.sqrt((25.4 / dpi[0]) * (25.4 / dpi[1]));
+  const maxRadius = 64;
+  return bloom.sigma_mm.map((sigmaMm) => {
+    const sigmaPx = sigmaMm / pitch;
+    let f = 1;
+    while (sigmaPx / (f * 2) >= bloom.min_sigma_px && Math.floor(Math.min(width, height) / (f * 2)) >= 4) f *= 2;
+    const w = Math.max(1, Math.floor(width / f));
+    const h = Math.max(1, Math.floor(height / f));
+    const sigma = sigmaPx / f;
+    const ksize = roundHalfEven(sigma * 8 + 1) | 1;
+    const half = (ksize - 1) / 2;
+    let taps = [];
+    let sum = 0;
+    for (let i = 0; i < ksize; i++) {
+      const x = i - half;
+      const t = Math.exp((-0.5 / (sigma * sigma)) * x * x);
+      taps.push(t);
+      sum += t;
+    }
+    taps = taps.map((t) => t / sum);
+    const fold = (n) => {
+      if (half <= maxRadius) return { radius: half, weights: taps };
+      if (n > maxRadius) throw new Error(`inkproof renderer: bloom kernel of ${ksize} taps on a ${n}-px axis is too long`);
+      const out = new Array(2 * n + 1).fill(0);  // offsets −n … n
+      taps.forEach((t, i) => { out[((((i - half + n) % (2 * n)) + 2 * n) % (2 * n))] += t; });
+      return { radius: n, weights: out };
+    };
+    return { factor: f, width: w, height: h, sigma, x: fold(w), y: fold(h) };
+  });
+}

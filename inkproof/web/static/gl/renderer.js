@@ -24,13 +24,13 @@
 
 import { buildProgram, loadSources } from './shaders.js';
 import {
-  columnMajor3, cubeGeometry, encodeCurves, frameLayout, halfToFloat32, invert3, levelForRoughness, metalTiles, packLayers,
+  bloomTerms, columnMajor3, cubeGeometry, encodeCurves, frameLayout, halfToFloat32, invert3, levelForRoughness, metalTiles, packLayers,
   paddedRect, rectContains, rectTriangles, rectUnion, reflectionFaceBoxes, supportWindow,
 } from './geometry.js';
 
 const PASSES = [
   ['cube_band', 'fullscreen'], ['cube_faces', 'fullscreen'], ['cube_mip', 'fullscreen'], ['cube_pad', 'fullscreen'],
-  ['prefilter', 'fullscreen'], ['shade', 'rects'], ['present', 'rects'],
+  ['prefilter', 'fullscreen'], ['bloom', 'fullscreen'], ['shade', 'rects'], ['present', 'rects'],
 ];
 // Uniform arrays of the shade pass (shaders/shade.frag): at most this many cube levels.
 const MAX_LEVELS = 16;
@@ -226,6 +226,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     computed: null,  // per level j ≥ 1, per face: the padded texel rectangle prefiltered so far
     light: { direction: [0, 0, 1], rgb_linear: [0, 0, 0], solid_angle_sr: 1 }, lightVersion: 0,
     page: null, pageFullKey: '', pageKey: '',
+    linear: null, bloomTerms: [], bloomKey: '', bloomDrawn: null,  // bloom (color/bloom.py): float page, terms
     canvasFullKey: '', presentMesh: null, presentMeshKey: '',
     lastRender: null, disposed: false,
   };
@@ -351,6 +352,55 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     };
   }
 
+  // Bloom's textures (color/bloom.py; shaders/bloom.frag): the float page shade.frag uPass 1
+  // writes, and per glare term its small image and the blur's intermediate. Made when the scene
+  // has a bloom block; the page's size or dpi changing makes them again.
+  function setupBloom(sc) {
+    const key = sc.bloom ? JSON.stringify([sc.width, sc.height, sc.dpi, sc.bloom.sigma_mm, sc.bloom.min_sigma_px]) : '';
+    if (key === state.bloomKey) return;
+    dropTexture(state.linear);
+    for (const t of state.bloomTerms) { dropTexture(t.a); dropTexture(t.b); }
+    state.linear = null;
+    state.bloomTerms = [];
+    state.bloomKey = key;
+    if (!sc.bloom) return;
+    if (sc.bloom.sigma_mm.length !== 3) throw new Error('inkproof renderer: scene.bloom must give three glare terms');
+    state.linear = floatTexture(cubeFormat, sc.width, sc.height);
+    state.bloomTerms = bloomTerms(sc.width, sc.height, sc.dpi, sc.bloom).map((t) => ({
+      ...t, a: floatTexture(cubeFormat, t.width, t.height), b: floatTexture(cubeFormat, t.width, t.height),
+    }));
+  }
+
+  // The glare terms of the float page: capped excess area-resampled to each term's size, then
+  // blurred along rows and along columns (bloom.frag); each ends in its texture a.
+  function bloomPasses() {
+    const sc = state.scene;
+    const lum = sc.bloom.luminance_row;
+    const weights4 = new Float32Array(33 * 4);
+    for (const t of state.bloomTerms) {
+      const view = [0, 0, t.width, t.height];
+      pass('bloom', t.a, view, [['uSrc', state.linear]], (u) => {
+        gl.uniform1i(u.uMode, 0);
+        gl.uniform2i(u.uSrcSize, sc.width, sc.height);
+        gl.uniform2f(u.uScale, sc.width / t.width, sc.height / t.height);
+        gl.uniform3f(u.uLumRow, lum[0], lum[1], lum[2]);
+        gl.uniform1f(u.uMaxExcess, sc.bloom.max_excess);
+      });
+      for (const [axis, src, dst] of [['x', t.a, t.b], ['y', t.b, t.a]]) {
+        const k = t[axis];
+        weights4.fill(0);
+        weights4.set(k.weights);
+        pass('bloom', dst, view, [['uSrc', src]], (u) => {
+          gl.uniform1i(u.uMode, 1);
+          gl.uniform2i(u.uSrcSize, t.width, t.height);
+          gl.uniform2i(u.uAxis, axis === 'x' ? 1 : 0, axis === 'x' ? 0 : 1);
+          gl.uniform1i(u.uRadius, k.radius);
+          gl.uniform4fv(u.uWeights, weights4);
+        });
+      }
+    }
+  }
+
   async function applyScene(sc) {
     setupEncode(sc);
     setupEnvironmentChain(sc);
@@ -361,6 +411,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       state.page = null;
     }
     if (!state.page) state.page = texture(sc.width, sc.height, gl.RGBA8, gl.RGBA, gl.UNSIGNED_BYTE, null, gl.LINEAR);
+    setupBloom(sc);
     state.scene = sc;
     state.levelsRead = levelsRead();
     // each texel's level (PrefilteredEnvironment.level_for_roughness of max(r, MIN_ROUGHNESS)),
@@ -618,7 +669,9 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
   // ------------------------------------------------------------------------------------------
   // Shading and presenting
   // ------------------------------------------------------------------------------------------
-  function shade(opts, mesh) {
+  // uPass (shade.frag): 0 the proof into the RGBA8 page; 1 rgb_linear into the float page (bloom
+  // on); 2 the float page plus the glare, clamped and encoded, into the RGBA8 page.
+  function shade(opts, mesh, uPass = 0) {
     const sc = state.scene;
     const lay = state.layout;
     const enc = state.encode;
@@ -633,9 +686,23 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     const sizes = new Int32Array(MAX_LEVELS);
     const ys = new Int32Array(MAX_LEVELS);
     lay.sizes.forEach((v, i) => { sizes[i] = v; ys[i] = lay.ys[i]; });
+    // (a placeholder, never the target, where a sampler is not read in this pass: no feedback loop)
+    const finishing = uPass === 2;
+    const terms = state.bloomTerms;
     const textures = [['uLayers', state.layers], ['uNormals', state.normals || state.dfg], ['uEnv', state.atlas],
-      ['uDFG', state.dfg], ['uEncode', state.encodeTable || state.dfg], ['uLevel', state.level]];
-    rectPass('shade', state.page, [sc.width, sc.height], mesh, textures, (u) => {
+      ['uDFG', state.dfg], ['uEncode', state.encodeTable || state.dfg], ['uLevel', state.level],
+      ['uLinear', finishing ? state.linear : state.dfg],
+      ...[0, 1, 2].map((i) => [`uBloom${i}`, finishing ? terms[i].a : state.dfg])];
+    rectPass('shade', uPass === 1 ? state.linear : state.page, [sc.width, sc.height], mesh, textures, (u) => {
+      gl.uniform1i(u.uPass, uPass);
+      if (finishing) {
+        const b = sc.bloom;
+        gl.uniform2iv(u.uBloomSize, new Int32Array(terms.flatMap((t) => [t.width, t.height])));
+        gl.uniform3f(u.uBloomWeight, b.weights[0], b.weights[1], b.weights[2]);
+        gl.uniform1f(u.uBloomStrength, opts.bloom);
+        gl.uniform3f(u.uLumRow, b.luminance_row[0], b.luminance_row[1], b.luminance_row[2]);
+        gl.uniform1f(u.uMaxExcess, b.max_excess);
+      }
       gl.uniform1i(u.uHasNormals, state.normals ? 1 : 0);
       gl.uniform2i(u.uPageSize, sc.width, sc.height);
       gl.uniform2f(u.uMmPerTexel, 25.4 / sc.dpi[0], 25.4 / sc.dpi[1]);
@@ -655,7 +722,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       for (const k of 'gabcdef') gl.uniform3fv(u[`u${k.toUpperCase()}`], enc.params[k]);
       gl.uniform3fv(u.uKnee, enc.knee);
       gl.uniform1i(u.uEncodeNodes, state.encodeTable ? state.encodeTable.nodes : 2);
-      gl.uniform1i(u.uMetalOnly, mesh === state.pageMesh ? 1 : 0);
+      gl.uniform1i(u.uMetalOnly, !finishing && mesh === state.pageMesh ? 1 : 0);
     });
   }
 
@@ -729,7 +796,10 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     if (viewModel !== 'per-pixel' && viewModel !== 'directional') {
       throw new Error(`inkproof renderer: viewModel must be 'per-pixel' or 'directional', got ${viewModel}`);
     }
-    return { eye_mm: eye.map(Number), clamp, viewModel, scale: o.scale ?? null,
+    const bloom = o.bloom ?? (sc.bloom ? sc.bloom.strength : 0);
+    if (!(Number.isFinite(bloom) && bloom >= 0 && bloom <= 1)) throw new Error(`inkproof renderer: bloom must be in [0, 1], got ${bloom}`);
+    if (bloom > 0 && !sc.bloom) throw new Error('inkproof renderer: bloom > 0 needs the scene\'s bloom block');
+    return { eye_mm: eye.map(Number), clamp, viewModel, bloom, scale: o.scale ?? null,
       background: o.background || DEFAULT_BACKGROUND, force: !!o.force, profile: !!o.profile };
   }
 
@@ -809,21 +879,30 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       profiler.on = opts.profile;
       profiler.frame += 1;
       if (!state.sourceKind) throw new Error('inkproof renderer: no environment yet (setEnvironmentSource or setEnvironmentCube)');
-      const ran = { environment: updateEnvironment(opts.force), prefilter: false, shade: null, present: null };
+      const ran = { environment: updateEnvironment(opts.force), prefilter: false, shade: null, bloom: false, present: null };
       ran.prefilter = prefilterForView(opts.eye_mm, opts.viewModel, opts.force || ran.environment);
       // The page: all of it when what paper depends on changed, else the metal tiles when the view did.
+      // With bloom the shade pass fills the float page (uPass 1) and a finishing pass makes the
+      // whole RGBA8 page from it (the glare reaches the paper around the metal).
       const sc = state.scene;
-      const fullKey = JSON.stringify([sc.version, opts.clamp, state.normals ? state.lightVersion : 0]);
+      const bloomOn = opts.bloom > 0;
+      const fullKey = JSON.stringify([sc.version, opts.clamp, bloomOn, state.normals ? state.lightVersion : 0]);
       const viewKey = JSON.stringify([fullKey, state.envVersion, state.lightVersion, opts.eye_mm, opts.viewModel]);
       if (fullKey !== state.pageFullKey) {
-        shade(opts, state.fullPageMesh);
+        shade(opts, state.fullPageMesh, bloomOn ? 1 : 0);
         ran.shade = 'page';
       } else if (opts.force || viewKey !== state.pageKey) {
-        if (state.pageMesh.count) shade(opts, state.pageMesh);
+        if (state.pageMesh.count) shade(opts, state.pageMesh, bloomOn ? 1 : 0);
         ran.shade = 'metal';
       }
       state.pageFullKey = fullKey;
       state.pageKey = viewKey;
+      ran.bloom = bloomOn && (ran.shade !== null || opts.bloom !== state.bloomDrawn);
+      if (ran.bloom) {
+        bloomPasses();
+        shade(opts, state.fullPageMesh, 2);
+      }
+      state.bloomDrawn = bloomOn ? opts.bloom : null;
       // The canvas keeps its pixels: all of it again when its size or the placement changed (or
       // the whole page was shaded), else the metal tiles' footprint when the page changed.
       const cw = canvas.width;
@@ -831,7 +910,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       const place = placement(cw, ch, opts.scale);
       const canvasKey = JSON.stringify([place, cw, ch, opts.background, sc.version]);
       const mesh = presentMesh(place, cw, ch);
-      if (canvasKey !== state.canvasFullKey || ran.shade === 'page') {
+      if (canvasKey !== state.canvasFullKey || ran.shade === 'page' || ran.bloom) {
         const bg = opts.background;
         gl.bindFramebuffer(gl.FRAMEBUFFER, null);
         gl.viewport(0, 0, cw, ch);
