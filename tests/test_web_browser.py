@@ -22,7 +22,7 @@ import pytest
 from chromium import launch
 from inkproof import facevideo
 from inkproof.facevideo import Keyframe
-from inkproof.tracking import DEFAULT_EYE_MM
+from inkproof.web.server import VIEWER_DEFAULT_EYE_MM
 
 # How long a test waits for the page's report: Chromium's start (~1–2 s), the page's WebGL set-up
 # on SwiftShader, and for the webcam test 10 s of video; generous for a loaded 2-core machine (a
@@ -260,7 +260,7 @@ def test_denied_camera_falls_back_to_the_default_preset_with_a_notice(denied_rep
 
 def test_denied_camera_lets_the_pointer_steer_the_eye(denied_report):
     """±300 mm at the view area's edges (x right, y up), z at the default eye distance."""
-    z = float(DEFAULT_EYE_MM[2])
+    z = float(VIEWER_DEFAULT_EYE_MM[2])
     expected = [[(2 * fx - 1) * 300.0, (1 - 2 * fy) * 300.0, z] for fx, fy in POINTER_MOVES]
     assert denied_report["eye_source"] == "pointer"
     np.testing.assert_allclose(denied_report["pointer_eyes"], expected, atol=1.0)

@@ -25,10 +25,10 @@ import pytest
 from chromium import launch, require_chromium
 from inkproof import render
 from inkproof.color.bloom import BLOOM_DEFAULT
-from inkproof.gloss.environment import environment_from_frame, load_environment
+from inkproof.gloss.environment import environment_from_frame, environment_from_preset, load_environment
 from inkproof.gloss.light import recover_frame
 from inkproof.output import quantize
-from inkproof.web.server import ViewServer
+from inkproof.web.server import VIEWER_DEFAULT_EYE_MM, ViewServer
 
 ROOT = Path(__file__).resolve().parent.parent
 JOB = ROOT / "examples" / "card.tif"
@@ -154,6 +154,17 @@ def metal_mask(srv: ViewServer) -> np.ndarray:
     return mask.reshape(h, w)
 
 
+def panel_lightness_range(srv: ViewServer, rgb8: np.ndarray) -> tuple[float, float]:
+    """L* at the 2nd and 98th percentile of the panel's pixels (metal share > 0.5), from their
+    sRGB codes — benchmarks/metal_look.py's within-view measure on the canvas."""
+    g = srv.static.gloss
+    index = g.index[g.metallic > 0.5]
+    y = colour.sRGB_to_XYZ(rgb8.reshape(-1, 3)[index].astype(np.float64) / 255.0)[:, 1]
+    lightness = colour.colorimetry.lightness_CIE1976(100.0 * y)  # CIE 1976 L* of Y (white = 100)
+    lo, hi = np.percentile(lightness, (2.0, 98.0))
+    return float(lo), float(hi)
+
+
 def parity_figures(de: np.ndarray, mask: np.ndarray) -> dict:
     return {"all": (float(de.mean()), float(np.percentile(de, 95))),
             "metal": (float(de[mask].mean()), float(np.percentile(de[mask], 95)))}
@@ -274,3 +285,34 @@ class TestBloomOnThePage:
         assert_within_budget(on, "bloom turned on by the page's control")
         assert paper_on.mean() <= PARITY_MEAN_DE00 and np.percentile(paper_on, 95) <= PARITY_P95_DE00
         assert np.any(gpu_on != gpu_off), "the page's bloom control changed nothing"
+
+
+#: Within-view lightness range (L*, 2nd–98th percentile) the gold panel must show in the viewer's
+#: default view: a highlight and a dark reflection in one view (issue #12). Measured: 25 at
+#: VIEWER_DEFAULT_EYE_MM, 11.5 straight in front at 500 mm (the old default: an olive gradient).
+MIN_DEFAULT_PANEL_L_RANGE = 18.0
+
+
+def test_default_view_shows_the_gold_panel_with_a_highlight_and_a_dark_reflection():
+    """No --eye, no camera, no switch but the report: the page's first view under the default
+    preset, from VIEWER_DEFAULT_EYE_MM, matches the Python proof and spans a wide L* range."""
+    srv = ViewServer.for_job(JOB, {}, webcam=False).start()
+    try:
+        assert srv.scene()["environment"] == "studio"
+        url = f"{srv.url}?scale=1&report=default-view"
+        with launch(url) as browser:
+            report = srv.wait_report("default-view", REPORT_TIMEOUT_S)
+            assert "error" not in report, f"{report}\n{browser.console()[-4000:]}"
+            pixels = srv.wait_pixels("default-view", 1.0)[..., :3]
+        h, w = srv.static.job.shape
+        oy, ox = (pixels.shape[0] - h) // 2, (pixels.shape[1] - w) // 2
+        gpu = np.ascontiguousarray(pixels[oy:oy + h, ox:ox + w])
+        assert report["eye_mm"] == list(VIEWER_DEFAULT_EYE_MM) and report["environment"] == "preset:studio"
+        environment = environment_from_preset("studio", face_size=srv.scene()["face_size"])
+        ref = quantize(render.finish(srv.static, render.render_view(srv.static, environment, VIEWER_DEFAULT_EYE_MM)), 8)
+        lo, hi = panel_lightness_range(srv, gpu)
+        assert_within_budget(parity_figures(delta_e00(gpu, ref), metal_mask(srv)), "default view")
+    finally:
+        srv.stop()
+    print(f"default view: panel L* {lo:.1f}–{hi:.1f}")
+    assert hi - lo >= MIN_DEFAULT_PANEL_L_RANGE, f"panel L* only {lo:.1f}–{hi:.1f} in the default view"

@@ -26,7 +26,7 @@ import pytest
 from inkproof import cli, render
 from inkproof.errors import InputError
 from inkproof.gloss import dfg, environment as envmod
-from inkproof.web.server import (CSP, MAX_BODY_BYTES, MAX_FRAME_BYTES, MAX_INKS_JSON_BYTES, MAX_REPORT_JSON_BYTES,
+from inkproof.web.server import (CSP, VIEWER_DEFAULT_EYE_MM, MAX_BODY_BYTES, MAX_FRAME_BYTES, MAX_INKS_JSON_BYTES, MAX_REPORT_JSON_BYTES,
                                  MAX_CONNECTIONS, MAX_REPORT_STORE_BYTES, MAX_SAVE_PROOF_JSON_BYTES, ViewServer,
                                  is_loopback, whitelist)
 
@@ -528,7 +528,7 @@ def test_the_scene_describes_the_job_at_view_resolution(srv):
     assert scene["inks"]["Gold"]["metallic"] and scene["inks"]["Gold"]["roughness"] == pytest.approx(0.2)
     assert not scene["inks"]["Black"]["metallic"]
     assert scene["environments"] == list(envmod.preset_names())
-    assert scene["default_eye_mm"] == [0.0, 0.0, 500.0]
+    assert scene["default_eye_mm"] == list(VIEWER_DEFAULT_EYE_MM)
     assert scene["metal_fraction_of_page"] == pytest.approx(static.gloss.coverage_fraction())
     # the display's transfer curve, as the shader evaluates it, is inkproof's encode
     x = np.linspace(0, 1, 4097, dtype=np.float32)

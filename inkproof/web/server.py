@@ -71,6 +71,14 @@ CONNECTION_TIMEOUT_S = 30.0
 #: arrived within this many seconds, else the connection is closed (a client trickling its
 #: header a byte at a time cannot hold a thread; a 64 MiB body on loopback takes < 1 s).
 REQUEST_DEADLINE_S = 15.0
+#: The viewer's eye (mm, screen frame) before a head is tracked or the pointer moves, unless --eye
+#: gives one: 100 mm right of the screen centre, 50 mm above it, 400 mm away (a user at a laptop).
+#: From tracking.DEFAULT_EYE_MM, straight in front, the example card's gold under the default
+#: `studio` preset reflects only the dim middle of the room: an olive gradient, panel L* 55–66
+#: (2nd–98th percentile, benchmarks/metal_look.py's measure). From here its top reflects the dark
+#: curtain and its lower corner the softbox: L* 63–88 in one view, a highlight and a dark
+#: reflection — what tells metal from paint (issue #12). `inkproof proof` keeps its own default.
+VIEWER_DEFAULT_EYE_MM = (100.0, 50.0, 400.0)
 #: Connections served at once (one thread each); one more is answered 503 and closed at once.
 #: A browser opens at most 6 per origin.
 MAX_CONNECTIONS = 64
@@ -198,8 +206,8 @@ class ViewServer:
             envmod.load_environment(self._env_file, face_size=16)  # a bad --env fails now, one line
         self.environment_name = "file" if self._env_file else (env_opt or "studio")
         eye = opts.get("eye")
-        from inkproof.tracking import DEFAULT_EYE_MM, HeadTracker
-        self.default_eye_mm = tuple(float(v) for v in (eye if eye is not None else DEFAULT_EYE_MM))
+        from inkproof.tracking import HeadTracker
+        self.default_eye_mm = tuple(float(v) for v in (eye if eye is not None else VIEWER_DEFAULT_EYE_MM))
         if len(self.default_eye_mm) != 3 or not all(map(math.isfinite, self.default_eye_mm)) \
                 or self.default_eye_mm[2] <= 0:
             raise InputError(f"--eye must be finite and in front of the screen (z > 0), got {eye!r}")
