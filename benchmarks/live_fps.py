@@ -1,20 +1,28 @@
-"""Live frame rate: camera processing + gloss shading per webcam frame (docs/model.md §8).
+"""Live frame rate: camera-rate work per webcam frame, shading per display frame (docs/model.md §8).
 
     .venv/bin/python benchmarks/live_fps.py [--quick] [--frames N] [--script NAME] [--face N]
+                                            [--display-per-camera K]
 
 A synthetic webcam video with a face (``inkproof.facevideo``, 640 × 480; made before timing, as a
-camera would deliver it) is fed frame by frame through what the live viewer does per frame:
+camera would deliver it) is fed frame by frame through what the live path does (issue #20 item 3):
+once per **camera frame**
 
 1. ``head``: ``HeadTracker.update`` (the face searched near its last position; a full search
    once a second, as the tracker schedules it);
 2. ``light``: ``LightTracker.update`` (brightest block with hysteresis and smoothing);
 3. ``cube``: ``environment_from_frame(frame, face_size=..., light=...)`` (cube map + mips);
-4. ``prefilter``: ``dfg.prefilter_environment`` (the split sum's GGX levels);
-5. ``shade``: ``kernel.add_gloss`` of a fully metallic 512 × 384 page (gold, r = 0.2), eye from
-   the head tracker.
+4. ``prefilter``: ``dfg.prefilter_environment`` (the split sum's GGX levels) of only the texels
+   the page reads from the tracked eye (``kernel.page_read_boxes``; ``prefilter_all`` beside it:
+   every texel, as before);
 
-A live frame is 1–5, timed end to end per frame; sustained fps = frames / the sum of those times.
-Separately, after each frame (outside the live frame's time), the same environment shades a
+and once per **display frame** (K = ``--display-per-camera`` per camera frame, default 2: a
+30 fps camera on a 60 Hz display)
+
+5. ``shade``: ``kernel.add_gloss`` of a fully metallic 512 × 384 page (gold, r = 0.2), eye from
+   the head tracker, against the target ``SHADE_TARGET_MS`` (6 ms, issue #12/#20).
+
+Sustained display fps = display frames / (Σ camera-rate work + Σ shading); ``camera_fps`` = camera
+frames / Σ (1–4 + one shade). Separately (outside those times) the same environment shades a
 card-like page with ~35 % metal (``shade_card``); ``live_fps_512x384_card`` swaps it for stage 5.
 
 The cube face defaults to what the ink's roughness needs (``render.face_size_for``: gold at r = 0.2
@@ -63,7 +71,14 @@ LIVE_SCRIPT = (
     Keyframe(10.0, 0.5, 0.42, 0.19),
 )
 STAGES = ("head", "light", "cube", "prefilter", "shade")
+CAMERA_STAGES = STAGES[:4]
 WARMUP_FRAMES = 5
+#: Shading budget per display frame at 512 × 384 full metal (issue #20: ≤ 6 ms on a quiet machine).
+SHADE_TARGET_MS = 6.0
+#: Display frames per camera frame: 60 Hz display, 30 fps camera.
+DISPLAY_PER_CAMERA = 2
+#: The whole-cube prefilter (``prefilter_all``, for comparison) runs on every this many camera frames.
+PREFILTER_ALL_EVERY = 10
 
 
 def page_pixels(rows: int, cols: int, dpi: float, coverage: float = 1.0, seed: int = 7) -> kernel.GlossPixels:
@@ -100,8 +115,10 @@ def make_frames(n_frames: int, script, size=(640, 480)) -> list[np.ndarray]:
     return [frame for frame, _ in facevideo.face_video(script, size=size, n_frames=n_frames)]
 
 
-def measure(frames: list[np.ndarray], face: int | None = None, *, card: bool = True) -> dict:
-    """Run the live loop over ``frames`` (after WARMUP_FRAMES untimed ones); per-stage ms lists."""
+def measure(frames: list[np.ndarray], face: int | None = None, *, card: bool = True,
+            display_per_camera: int = DISPLAY_PER_CAMERA) -> dict:
+    """Run the live loop over ``frames`` (after WARMUP_FRAMES untimed ones); per-stage ms lists
+    (``shade``: one entry per display frame)."""
     full = page_pixels(*PAGE)
     card_px = page_pixels(*PAGE, coverage=CARD_COVERAGE)
     face = face_for_gloss(full) if face is None else int(face)
@@ -109,7 +126,8 @@ def measure(frames: list[np.ndarray], face: int | None = None, *, card: bool = T
     buffer = np.zeros((PAGE[0] * PAGE[1], 3), np.float32)
     head = HeadTracker()
     light = LightTracker(face_size=face)
-    times = {name: [] for name in (*STAGES, "frame", "shade_card")}
+    page_mm = (PAGE[1] * 25.4 / PAGE[2], PAGE[0] * 25.4 / PAGE[2])
+    times = {name: [] for name in (*STAGES, "camera", "frame", "shade_card", "prefilter_all")}
     found = 0
 
     def one(frame, record: bool):
@@ -121,19 +139,33 @@ def measure(frames: list[np.ndarray], face: int | None = None, *, card: bool = T
         t2 = time.perf_counter()
         env = environment_from_frame(frame, face_size=face, light=lit)
         t3 = time.perf_counter()
-        pre = dfg.prefilter_environment(env, max_roughness=r_max)  # only the levels the inks read
+        # only the levels the inks read, only the texels the page reads from this eye
+        pre = dfg.prefilter_environment(env, max_roughness=r_max, cache=False,
+                                        boxes=kernel.page_read_boxes(pose.eye_mm, page_mm))
         t4 = time.perf_counter()
-        kernel.add_gloss(buffer, full, env, pose.eye_mm, prefiltered=pre)
+        shades = []
+        for _ in range(display_per_camera):  # the display frames this camera frame is shown in
+            s0 = time.perf_counter()
+            kernel.add_gloss(buffer, full, env, pose.eye_mm, prefiltered=pre)
+            shades.append(1e3 * (time.perf_counter() - s0))
         t5 = time.perf_counter()
         if card:
             kernel.add_gloss(buffer, card_px, env, pose.eye_mm, prefiltered=pre)
         t6 = time.perf_counter()
+        every = record and len(times["camera"]) % PREFILTER_ALL_EVERY == 0
+        if every:  # every texel, as the live path did before (not part of the frame)
+            dfg.prefilter_environment(env, max_roughness=r_max, cache=False)
+        t7 = time.perf_counter()
         if record:
             found += bool(pose.found)
-            for name, a, b in zip(STAGES, (t0, t1, t2, t3, t4), (t1, t2, t3, t4, t5)):
+            for name, a, b in zip(CAMERA_STAGES, (t0, t1, t2, t3), (t1, t2, t3, t4)):
                 times[name].append(1e3 * (b - a))
+            times["shade"].extend(shades)
+            times["camera"].append(1e3 * (t4 - t0))
             times["frame"].append(1e3 * (t5 - t0))
             times["shade_card"].append(1e3 * (t6 - t5))
+            if every:
+                times["prefilter_all"].append(1e3 * (t7 - t6))
 
     warm = frames[:WARMUP_FRAMES]
     for frame in warm:
@@ -142,22 +174,32 @@ def measure(frames: list[np.ndarray], face: int | None = None, *, card: bool = T
     for frame in frames:
         one(frame, True)
     return {"face": face, "times": {k: np.asarray(v) for k, v in times.items()}, "found": found,
-            "frames": len(frames), "pixels": (full.count, card_px.count)}
+            "frames": len(frames), "pixels": (full.count, card_px.count), "display_per_camera": display_per_camera}
 
 
 def summarise(result: dict) -> dict:
     t = result["times"]
-    frame = t["frame"]
-    card_frame = frame - t["shade"] + t["shade_card"]
+    k = result["display_per_camera"]
+    frame = t["frame"]  # one camera frame: its camera-rate work and its k display frames' shading
+    shade_per_camera = t["shade"].reshape(-1, k).sum(axis=1)
+    card_frame = t["camera"] + k * t["shade_card"]
+    one_display = t["camera"] + shade_per_camera / k  # the camera's own rate: one shade per frame
+    listed = (*STAGES, "shade_card", "prefilter_all")
     out = {
-        "live_fps_512x384": round(len(frame) / (frame.sum() / 1e3), 1),
+        "live_fps_512x384": round(k * len(frame) / (frame.sum() / 1e3), 1),
+        "camera_fps_512x384": round(len(frame) / (one_display.sum() / 1e3), 1),
+        "display_per_camera": k,
+        "shade_ms_p50": round(float(np.median(t["shade"])), 2),
+        "shade_target_ms": SHADE_TARGET_MS,
+        "camera_ms_mean": round(float(t["camera"].mean()), 2),
         "live_ms_mean": round(float(frame.mean()), 2),
         "live_ms_p95": round(float(np.percentile(frame, 95)), 2),
         "live_ms_max": round(float(frame.max()), 2),
-        "live_fps_512x384_card": round(len(frame) / (card_frame.sum() / 1e3), 1),
+        "live_fps_512x384_card": round(k * len(frame) / (card_frame.sum() / 1e3), 1),
         "live_ms_p95_card": round(float(np.percentile(card_frame, 95)), 2),
-        "stage_ms_mean": {k: round(float(t[k].mean()), 3) for k in (*STAGES, "shade_card")},
-        "stage_ms_p95": {k: round(float(np.percentile(t[k], 95)), 3) for k in (*STAGES, "shade_card")},
+        "stage_ms_mean": {n: round(float(t[n].mean()), 3) for n in listed},
+        "stage_ms_p95": {n: round(float(np.percentile(t[n], 95)), 3) for n in listed},
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "face_size": result["face"],
         "frames": result["frames"],
         "frames_with_face_found": result["found"],
@@ -175,22 +217,29 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--script", default="live", help="'live' (face always in view) or a facevideo script")
     parser.add_argument("--face", type=int, default=None, help="cube face (default: what the ink needs)")
+    parser.add_argument("--display-per-camera", type=int, default=DISPLAY_PER_CAMERA,
+                        help="display frames shaded per camera frame (60 Hz display, 30 fps camera: 2)")
     args = parser.parse_args(argv)
+    if args.display_per_camera < 1:
+        parser.error("--display-per-camera must be ≥ 1")
     script = LIVE_SCRIPT if args.script == "live" else args.script
     start = time.perf_counter()
     frames = make_frames(args.frames, script)
     made_s = time.perf_counter() - start
-    result = measure(frames, args.face)
+    result = measure(frames, args.face, display_per_camera=args.display_per_camera)
     summary = summarise(result)
     summary["video_s"] = round(made_s, 1)
     summary["script"] = args.script
-    print(f"live frame at 512×384, face {summary['face_size']}², {summary['frames']} frames "
-          f"(face found in {summary['frames_with_face_found']})")
-    print(f"{'stage':<12}{'mean ms':>10}{'p95 ms':>10}")
-    for k in (*STAGES, "shade_card"):
-        print(f"{k:<12}{summary['stage_ms_mean'][k]:>10.3f}{summary['stage_ms_p95'][k]:>10.3f}")
-    print(f"{'frame':<12}{summary['live_ms_mean']:>10.2f}{summary['live_ms_p95']:>10.2f}"
-          f"   -> {summary['live_fps_512x384']} fps sustained (card page: {summary['live_fps_512x384_card']} fps)")
+    print(f"live path at 512×384, face {summary['face_size']}², {summary['frames']} camera frames "
+          f"(face found in {summary['frames_with_face_found']}), {summary['display_per_camera']} display frames each, "
+          f"load average {summary['load_average_1min']}")
+    print(f"{'stage':<14}{'mean ms':>10}{'p95 ms':>10}")
+    for k in (*STAGES, "shade_card", "prefilter_all"):
+        print(f"{k:<14}{summary['stage_ms_mean'][k]:>10.3f}{summary['stage_ms_p95'][k]:>10.3f}")
+    print(f"shade per display frame: {summary['shade_ms_p50']} ms median (target ≤ {SHADE_TARGET_MS:g} ms, quiet machine)")
+    print(f"{'camera frame':<14}{summary['live_ms_mean']:>10.2f}{summary['live_ms_p95']:>10.2f}"
+          f"   -> {summary['live_fps_512x384']} display fps sustained, {summary['camera_fps_512x384']} at one "
+          f"shade per camera frame (card page: {summary['live_fps_512x384_card']} fps)")
     print(json.dumps(summary))
     return 0
 

@@ -221,3 +221,33 @@ def test_prefiltering_only_the_levels_the_inks_read_changes_nothing_they_read():
     r = rng.uniform(0.045, 0.2, 4000).astype(np.float32)
     np.testing.assert_array_equal(cut.sample(d, r), full.sample(d, r))  # … same answer up to r = 0.2
     assert dfg.prefilter_environment(env, max_roughness=0.2) is cut      # and cached per environment
+
+
+@pytest.mark.parametrize("eye", [(0.0, 0.0, 500.0), (-150.0, 80.0, 500.0), (400.0, -300.0, 150.0)])
+def test_prefiltering_only_what_a_page_reads_gives_that_page_the_same_gloss(eye):
+    """kernel.page_read_boxes + read_spans: the prefilter computes only the texels a flat page's
+    split sum reads from this eye (the live path's saving), and the page's gloss is bit for bit
+    what the whole prefilter gives it — from in front, off-axis and from close at a grazing angle
+    (the reads then reach the side faces)."""
+    from inkproof.render import pixel_positions_mm
+
+    rng = np.random.default_rng(11)
+    env = environment_from_cube(rng.uniform(0, 2, (6, 32, 32, 3)).astype(np.float32), source="noise")
+    rows, cols, dpi = 96, 128, 18.0   # a 180 × 135 mm page
+    page_mm = (cols * 25.4 / dpi, rows * 25.4 / dpi)
+    index = np.arange(rows * cols)
+    pixels = gloss_pixels(index=index, positions_mm=pixel_positions_mm((rows, cols), (dpi, dpi), index),
+                          f0=np.tile(np.float32([0.95, 0.8, 0.4]), (index.size, 1)),
+                          roughness=rng.uniform(0.045, 0.2, index.size).astype(np.float32),
+                          metallic=np.ones(index.size, np.float32))
+    boxes = kernel.page_read_boxes(eye, page_mm)
+    full = dfg.prefilter_environment(env, max_roughness=0.2, cache=False)
+    part = dfg.prefilter_environment(env, max_roughness=0.2, cache=False, boxes=boxes)
+    computed = sum(int(np.count_nonzero(level[..., 0])) for level in part.levels[1:])
+    total = sum(level[..., 0].size for level in part.levels[1:])
+    assert computed < 0.5 * total, f"{computed} of {total} texels computed"
+    out_full = np.zeros((index.size, 3), np.float32)
+    out_part = np.zeros((index.size, 3), np.float32)
+    add_gloss(out_full, pixels, env, eye, prefiltered=full)
+    add_gloss(out_part, pixels, env, eye, prefiltered=part)
+    np.testing.assert_array_equal(out_part, out_full)

@@ -473,7 +473,8 @@ def plan_up_to(face_size: int, max_roughness: float | None) -> tuple[PrefilterLe
 
 def prefilter_environment(environment: Environment, *, engine: str = "auto",
                           plan: tuple[PrefilterLevel, ...] | None = None,
-                          cache: bool = True, max_roughness: float | None = None) -> PrefilteredEnvironment:
+                          cache: bool = True, max_roughness: float | None = None,
+                          boxes=None) -> PrefilteredEnvironment:
     """GGX-prefiltered levels of ``environment`` (module docstring), cached per environment
     object while it lives (an environment is immutable; a new webcam frame is a new object).
 
@@ -483,6 +484,10 @@ def prefilter_environment(environment: Environment, *, engine: str = "auto",
                 :func:`prefilter_plan` of its face size)
     Range       :class:`PrefilteredEnvironment`; level 0 is the environment's level 0
     ==========  ======================================================================
+
+    ``boxes`` (``kernel.page_read_boxes`` of a flat page and an eye): with numba only the texels
+    lookups in them read are computed (``kernel.prefilter_level``), the others are 0 — for a live
+    page whose reads are known; the numpy engine computes every texel.
     """
     from inkproof.gloss import kernel
 
@@ -492,7 +497,7 @@ def prefilter_environment(environment: Environment, *, engine: str = "auto",
         cache_this = cache
     else:
         cache_this = cache and plan is None
-    key = (id(environment), use_numba, None if plan is None else plan)
+    key = (id(environment), use_numba, None if plan is None else plan, None if boxes is None else tuple(boxes))
     if cache_this:
         with _PREFILTER_LOCK:
             hit = _PREFILTER_CACHE.get(key)
@@ -505,7 +510,7 @@ def prefilter_environment(environment: Environment, *, engine: str = "auto",
         source = environment.levels[level.source_level]
         tail = environment.levels[level.tail_level] if level.tail_weight > 0 else None
         if use_numba:
-            filtered = kernel.prefilter_level(source, level, tail)
+            filtered = kernel.prefilter_level(source, level, tail, boxes)
         else:
             filtered = prefilter_level_numpy(source, level, tail_source=tail)
         levels.append(filtered)

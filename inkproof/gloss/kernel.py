@@ -70,6 +70,10 @@ def _compile():
                 fast = {"contract", "arcp", "reassoc", "nsz"}  # no nnan/ninf: NaN stays NaN
                 _STATE["numba"] = {
                     "prefilter": numba.njit(parallel=True, cache=True, fastmath=fast)(_prefilter_kernel),
+                    # the same on one thread (prange runs as range): for a few texels, where waking
+                    # and joining the pool costs more than the work (PARALLEL_MIN_TEXELS); numpy
+                    # errors (x/0 = inf, as in the prange body), not ZeroDivisionError
+                    "prefilter_serial": numba.njit(cache=True, fastmath=fast, error_model="numpy")(_prefilter_kernel),
                     "shade": numba.njit(parallel=True, cache=True, fastmath={"contract"})(_shade_kernel),
                 }
         return _STATE["numba"]
@@ -98,8 +102,10 @@ def pick_engine(engine: str) -> bool:
 
 
 def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_s, cos_skip, major, sc, tc,
-                      tail_w, mode, extra, plane_c):
-    """out, extra (4, 6, n, n); out_dirs (3, 6, n, n); src_dirs, src_rgb (3, 6, m, m); omega (m, m).
+                      tail_w, mode, extra, plane_c, spans):
+    """out, extra (4, 6, n, n); out_dirs (3, 6, n, n); src_dirs, src_rgb (3, 6, m, m); omega (m, m);
+    spans (6·n, 2) int64: the output columns [c0, c1] computed in each output row (face-major; c1 <
+    c0: none — the row keeps what ``out`` holds).
 
     ``dfg.prefilter_level_numpy``'s sums: for each output texel R its plane normal n
     (``dfg.plane_normal``, c = ``plane_c``) and view v = 2 (n·R) n − R; weight of a source
@@ -133,7 +139,7 @@ def _prefilter_kernel(out, out_dirs, src_dirs, src_rgb, omega, a2m1, cos_s, sin_
     for item in _prange(6 * n):
         f = item // n
         row = item - f * n
-        for col in range(n):
+        for col in range(spans[item, 0], spans[item, 1] + 1):
             rx = out_dirs[0, f, row, col]
             ry = out_dirs[1, f, row, col]
             rz = out_dirs[2, f, row, col]
@@ -246,11 +252,85 @@ def support_window(cos_support: float) -> tuple[float, float, float]:
     return cos_s, sin_s, (math.cos(reach) if reach < math.pi else -2.0)
 
 
-def prefilter_level(source: np.ndarray, level, tail_source: np.ndarray | None = None) -> np.ndarray:
+#: Fewest output texels a prefilter call runs on the thread pool for: below it one thread. Measured
+#: on 2 busy cores (load ≈ 12): the live page's reads (~60 texels per level) take 2.5 ms on one
+#: thread and 16–40 ms on two, as the join waits for a thread the scheduler has not run yet.
+PARALLEL_MIN_TEXELS = 2048
+#: Texels added on each side of a read box (``read_spans``) beyond the bilinear footprint:
+#: float slack where a direction falls on a texel edge.
+READ_MARGIN = 1
+
+
+def read_spans(boxes, n: int) -> np.ndarray:
+    """(6·n, 2) int64 column spans [c0, c1] per output row of an n² face level (rows face-major)
+    that cover every texel a bilinear lookup (clamp to edge, within the face) at (s, t) in
+    ``boxes`` touches, grown by READ_MARGIN; ``boxes``: 6 entries, None (the face is not read)
+    or (s0, s1, t0, t1) in [0, 1] (``page_read_boxes``); None for all of them: every texel."""
+    spans = np.empty((6 * n, 2), np.int64)
+    if boxes is None:
+        spans[:, 0], spans[:, 1] = 0, n - 1
+        return spans
+    spans[:, 0], spans[:, 1] = 0, -1
+    for f, box in enumerate(boxes):
+        if box is None:
+            continue
+        s0, s1, t0, t1 = box
+        lo = lambda u: max(0, int(np.floor(u * n - 0.5)) - READ_MARGIN)  # noqa: E731
+        hi = lambda u: min(n - 1, int(np.floor(u * n - 0.5)) + 1 + READ_MARGIN)  # noqa: E731
+        spans[f * n + lo(t0): f * n + hi(t1) + 1] = (lo(s0), hi(s1))
+    return spans
+
+
+def page_read_boxes(eye_mm, page_mm, view_model: str = "per-pixel"):
+    """The cube-face (s, t) boxes that hold every mirror direction a flat page of ``page_mm`` (w, h),
+    centred at the origin in the screen plane, reflects towards ``eye_mm`` — the texels its split
+    sum can read (the viewer's geometry.reflectionFaceBoxes, which mirrors this). For flat paper
+    R ∝ (x − ex, y − ey, ez) over the page (x, y): a rectangle A = [a0, a1] × [b0, b1] in the
+    plane z = 1 (the directional view: one point of it), taken with the origin (B = A ∪ {0}'s
+    bounding box); a face's (s, t) is a central projection of (a, b, 1), lines go to lines, so
+    the part of B where a face is the major axis maps into the box of its corners' images.
+    Returns 6 entries (+X −X +Y −Y +Z −Z): None (not read) or (s0, s1, t0, t1); −Z is never read."""
+    ex, ey, ez = (float(v) for v in eye_mm)
+    if view_model == "directional":
+        a0 = a1 = -ex / ez
+        b0 = b1 = -ey / ez
+    else:
+        hx, hy = float(page_mm[0]) / 2, float(page_mm[1]) / 2
+        a0, a1, b0, b1 = (-hx - ex) / ez, (hx - ex) / ez, (-hy - ey) / ez, (hy - ey) / ez
+    a0, a1, b0, b1 = min(a0, 0.0), max(a1, 0.0), min(b0, 0.0), max(b1, 0.0)
+    boxes = [None] * 6
+
+    def box(points):
+        s = [min(1.0, max(0.0, p[0])) for p in points]
+        t = [min(1.0, max(0.0, p[1])) for p in points]
+        return (min(s), max(s), min(t), max(t))
+
+    def corners(lo, hi, blo, bhi):
+        return [(lo, blo), (lo, bhi), (hi, blo), (hi, bhi)]
+
+    if a1 >= -1 and a0 <= 1 and b1 >= -1 and b0 <= 1:  # +Z: s = (a + 1)/2, t = (1 − b)/2
+        boxes[4] = box([((a + 1) / 2, (1 - b) / 2) for a, b in corners(max(a0, -1), min(a1, 1), max(b0, -1), min(b1, 1))])
+    if a1 >= 1:   # +X: s = (1 − 1/a)/2, t = (1 − b/a)/2
+        boxes[0] = box([((1 - 1 / a) / 2, (1 - b / a) / 2) for a, b in corners(max(a0, 1), a1, b0, b1)])
+    if a0 <= -1:  # −X: s = (1/(−a) + 1)/2, t = (b/a + 1)/2
+        boxes[1] = box([((1 / -a + 1) / 2, (b / a + 1) / 2) for a, b in corners(a0, min(a1, -1), b0, b1)])
+    if b1 >= 1:   # +Y: s = (a/b + 1)/2, t = (1/b + 1)/2
+        boxes[2] = box([((a / b + 1) / 2, (1 / b + 1) / 2) for a, b in corners(a0, a1, max(b0, 1), b1)])
+    if b0 <= -1:  # −Y: s = (a/(−b) + 1)/2, t = (1/b + 1)/2
+        boxes[3] = box([((a / -b + 1) / 2, (1 / b + 1) / 2) for a, b in corners(a0, a1, b0, min(b1, -1))])
+    return boxes
+
+
+def prefilter_level(source: np.ndarray, level, tail_source: np.ndarray | None = None, boxes=None) -> np.ndarray:
     """One filtered level (``dfg.PrefilterLevel``) from a box-mip ``source`` (6, m, m, 3)
     float32 and, when the level has a tail (``level.tail_weight > 0``), the coarse box-mip level
     ``tail_source`` (6, q, q, 3), by the numba kernel. Range: (6, n, n, 3) float32 (same as
-    ``dfg.prefilter_level_numpy`` to float32 rounding)."""
+    ``dfg.prefilter_level_numpy`` to float32 rounding).
+
+    ``boxes`` (``page_read_boxes``; None: all): only the texels a lookup in them can read are
+    computed — the core's and the tail's (``read_spans``; ``dfg.tail_at`` reads within the face) —
+    each exactly as without boxes; the others are 0. The live path's page reads a few per cent of
+    the cube (a 180 mm page from 500 mm: ~1 %), so this is most of its prefilter's cost."""
     from inkproof.gloss.dfg import PLANE_MIN_COS, _geometry, tail_at
 
     kernels = _compile()
@@ -258,25 +338,40 @@ def prefilter_level(source: np.ndarray, level, tail_source: np.ndarray | None = 
         raise InputError("prefilter_level needs numba; use dfg.prefilter_level_numpy")
     n = level.face_size
     out_dirs = _geometry(n)[0]
+    spans = read_spans(boxes, n)
     a2m1 = np.float32(level.alpha ** 2 - 1.0)
     plane_c = np.float32(PLANE_MIN_COS)
     tail_w = np.float32(level.tail_weight if tail_source is not None else 0.0)
+    extra = np.zeros((4, 6, n, n), np.float32)
     if tail_w > 0:
         q = level.tail_face
-        sums = np.empty((4, 6, q, q), np.float32)
+        sums = np.zeros((4, 6, q, q), np.float32)
         tail_dirs, tail_omega = _geometry(tail_source.shape[1])
-        kernels["prefilter"](sums, _geometry(q)[0], tail_dirs, _planar_rgb(tail_source), tail_omega, a2m1,
-                             np.float32(-2.0), 1.0, -2.0, _MAJOR, _SC, _TC, tail_w, 1,
-                             np.zeros((4, 1, 1, 1), np.float32), plane_c)
-        extra = np.ascontiguousarray(np.moveaxis(tail_at(np.moveaxis(sums, 0, -1), out_dirs), -1, 0))
-    else:
-        extra = np.zeros((4, 6, n, n), np.float32)
+        tail_spans = read_spans(boxes, q)
+        _prefilter_for(kernels, tail_spans)(sums, _geometry(q)[0], tail_dirs, _planar_rgb(tail_source), tail_omega,
+                                            a2m1, np.float32(-2.0), 1.0, -2.0, _MAJOR, _SC, _TC, tail_w, 1,
+                                            np.zeros((4, 1, 1, 1), np.float32), plane_c, tail_spans)
+        rows = np.arange(6 * n)
+        counts = np.maximum(spans[:, 1] - spans[:, 0] + 1, 0)
+        if counts.sum() == 6 * n * n:
+            extra = np.ascontiguousarray(np.moveaxis(tail_at(np.moveaxis(sums, 0, -1), out_dirs), -1, 0))
+        elif counts.sum():
+            item = np.repeat(rows, counts)
+            col = np.concatenate([np.arange(a, b + 1) for a, b in spans[counts > 0]])
+            face, row = item // n, item % n
+            extra[:, face, row, col] = tail_at(np.moveaxis(sums, 0, -1), out_dirs[:, face, row, col]).T
     src_dirs, omega = _geometry(source.shape[1])
     cos_s, sin_s, cos_skip = support_window(level.cos_support)
-    out = np.empty((4, 6, n, n), np.float32)
-    kernels["prefilter"](out, out_dirs, src_dirs, _planar_rgb(source), omega, a2m1, np.float32(cos_s), sin_s,
-                         cos_skip, _MAJOR, _SC, _TC, tail_w, 0, extra, plane_c)
+    out = np.zeros((4, 6, n, n), np.float32)
+    _prefilter_for(kernels, spans)(out, out_dirs, src_dirs, _planar_rgb(source), omega, a2m1, np.float32(cos_s),
+                                   sin_s, cos_skip, _MAJOR, _SC, _TC, tail_w, 0, extra, plane_c, spans)
     return np.ascontiguousarray(np.moveaxis(out[:3], 0, -1))
+
+
+def _prefilter_for(kernels, spans: np.ndarray):
+    """The parallel prefilter kernel, or its one-thread twin for fewer than PARALLEL_MIN_TEXELS."""
+    texels = int(np.maximum(spans[:, 1] - spans[:, 0] + 1, 0).sum())
+    return kernels["prefilter"] if texels >= PARALLEL_MIN_TEXELS else kernels["prefilter_serial"]
 
 
 def _planar_rgb(cube: np.ndarray) -> np.ndarray:
