@@ -150,8 +150,8 @@ def percentile(values, q):
     return s[lo] + (s[hi] - s[lo]) * (k - lo)
 
 
-def run_page(job: Path, video: Path, canvas: tuple[int, int], frames: int, extra_flags=()) -> dict:
-    srv = ViewServer.for_job(job, {}, webcam=True).start()
+def run_page(job: Path, video: Path, canvas: tuple[int, int], frames: int, extra_flags=(), opts=None) -> dict:
+    srv = ViewServer.for_job(job, dict(opts or {}), webcam=True).start()
     try:
         url = f"{srv.url}?canvas={canvas[0]}x{canvas[1]}&report=fps&frames={frames}"
         t0 = time.perf_counter()
@@ -168,7 +168,7 @@ def run_page(job: Path, video: Path, canvas: tuple[int, int], frames: int, extra
         srv.stop()
 
 
-def run_passes(job: Path, video: Path, canvas: tuple[int, int], reps: int, extra_flags=()) -> dict:
+def run_passes(job: Path, video: Path, canvas: tuple[int, int], reps: int, extra_flags=(), opts=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="inkproof-web-fps-") as tmp:
         static = Path(tmp)
         shutil.copytree(DEFAULT_STATIC_DIR / "gl", static / "gl")
@@ -176,7 +176,7 @@ def run_passes(job: Path, video: Path, canvas: tuple[int, int], reps: int, extra
             shutil.copy(DEFAULT_STATIC_DIR / name, static / name)
         (static / "index.html").write_text(PROFILE_PAGE)
         (static / "profile.js").write_text(PROFILE_SCRIPT)
-        srv = ViewServer.for_job(job, {}, webcam=True, static_dir=static).start()
+        srv = ViewServer.for_job(job, dict(opts or {}), webcam=True, static_dir=static).start()
         try:
             url = f"{srv.url}?canvas={canvas[0]}x{canvas[1]}&reps={reps}"
             with launch(url, video=video, window=(canvas[0] + 400, canvas[1] + 200), extra_flags=extra_flags) as browser:
@@ -239,6 +239,8 @@ def main(argv=None) -> int:
     parser.add_argument("--canvas", default="1024x768", help="canvas size WxH in device pixels")
     parser.add_argument("--job", default=str(ROOT / "examples" / "card.tif"))
     parser.add_argument("--no-profile", action="store_true", help="skip the per-pass profile")
+    parser.add_argument("--bloom", type=float, default=None,
+                        help="the viewer's --bloom (default: inkproof's, 0.5; 0: the page without its bloom passes)")
     parser.add_argument("--no-page", action="store_true", help="only the per-pass profile")
     parser.add_argument("--unlocked", action="store_true",
                         help="also without the 60 Hz frame clock (--disable-frame-rate-limit): the frame "
@@ -248,20 +250,23 @@ def main(argv=None) -> int:
     canvas = tuple(int(v) for v in args.canvas.lower().split("x"))
     frames = args.frames or (150 if args.quick else 600)
     reps = 10 if args.quick else 30
+    opts = {} if args.bloom is None else {"bloom": args.bloom}
     RESULTS.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="inkproof-web-fps-video-") as tmp:
         t0 = time.perf_counter()
         video = make_video(Path(tmp) / "face.y4m", VIDEO_SECONDS)
         video_s = time.perf_counter() - t0
-        page = {} if args.no_page else run_page(Path(args.job), video, canvas, frames)
-        unlocked = run_page(Path(args.job), video, canvas, frames, UNLOCKED_FLAGS) if args.unlocked and not args.no_page else None
+        page = {} if args.no_page else run_page(Path(args.job), video, canvas, frames, opts=opts)
+        unlocked = (run_page(Path(args.job), video, canvas, frames, UNLOCKED_FLAGS, opts=opts)
+                    if args.unlocked and not args.no_page else None)
         print(f"page: {page.get('fps')} fps, render() ms p50 {page.get('render_ms_p50')} "
               f"({page.get('wall_s')} s)", file=sys.stderr)
-        passes = None if args.no_profile else run_passes(Path(args.job), video, canvas, reps)
+        passes = None if args.no_profile else run_passes(Path(args.job), video, canvas, reps, opts=opts)
 
     summary = {
         "canvas": list(canvas),
         "job": Path(args.job).name,
+        "bloom": page.get("bloom"),
         "page_fps": round(page["fps"], 1) if page.get("fps") else None,
         "capture": "×".join(map(str, page["capture"])) if page.get("capture") else None,
         "render_ms_p50": page.get("render_ms_p50"),
@@ -287,7 +292,7 @@ def main(argv=None) -> int:
         "quick": bool(args.quick),
     }
     print(f"live viewer, {canvas[0]}×{canvas[1]} canvas, {summary['job']}, webcam = fake 640×480 30 fps face video, "
-          f"opened as {summary.get('capture', '?')}")
+          f"opened as {summary.get('capture', '?')}, bloom {summary['bloom']}")
     print(f"  page: {summary['page_fps']} fps (target {TARGET_FPS:g}), render() CPU ms p50 "
           f"{summary['render_ms_p50']}, p95 {summary['render_ms_p95']}, camera {summary['camera']}, "
           f"frames posted/answered {summary['frames_posted']}/{summary['frames_answered']}, "

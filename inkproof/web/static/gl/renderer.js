@@ -170,7 +170,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
 
   // Rectangle pass (rects.vert) into target t (null = the canvas).
   // topDown: the target's GL row 0 is the bottom of what it shows (the canvas).
-  function rectPass(name, target, size, mesh, textures, set, topDown = false) {
+  function rectPass(name, target, size, mesh, textures, set, topDown = false, label = name) {
     const p = programs[name];
     gl.useProgram(p.program);
     gl.bindFramebuffer(gl.FRAMEBUFFER, target ? framebuffer(target) : null);
@@ -182,7 +182,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     gl.bindVertexArray(mesh.vao);
     profiler.begin();
     gl.drawArrays(gl.TRIANGLES, 0, mesh.count);
-    profiler.end(name);
+    profiler.end(label);
     gl.bindVertexArray(null);
   }
 
@@ -723,7 +723,7 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
       gl.uniform3fv(u.uKnee, enc.knee);
       gl.uniform1i(u.uEncodeNodes, state.encodeTable ? state.encodeTable.nodes : 2);
       gl.uniform1i(u.uMetalOnly, !finishing && mesh === state.pageMesh ? 1 : 0);
-    });
+    }, false, finishing ? 'bloom_finish' : 'shade');
   }
 
   // Where the page goes on a cw × ch canvas: canvas pixels per texel and the page's top-left
