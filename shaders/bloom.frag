@@ -5,7 +5,13 @@
 //            overlap weights, bloom._gaussian's downsample) over the source texels that output
 //            texel (i, j) covers of e(p) = rgb⁺(p) · max(Y − 1, 0) / Y, scaled down to at most
 //            BLOOM_MAX_EXCESS display white (bloom.excess_over_white + the cap in bloom.bloom);
-//            rgb⁺ = max(rgb, 0) of the linear page (shade.frag uPass 1).
+//            rgb⁺ = max(rgb, 0) of the linear page (shade.frag uPass 1) — for the finest term;
+//            the coarser terms are area-resampled from the finest term's excess image (uExcess
+//            false: an area average of area averages, which moves a halo by < 1e-3 of its light
+//            where the sizes do not divide).
+//   uMode 2  the weighted sum of the three blurred terms at the finest term's size: w₀·term₀ +
+//            Σ wᵢ · INTER_LINEAR(termᵢ) (bilinear twice for the coarse terms instead of once to the
+//            page: they are smooth over many texels, so it changes them by float rounding only).
 //   uMode 1  one axis of cv2.GaussianBlur(small, σ, BORDER_REFLECT): Σ_k w_k · src(x + k·axis),
 //            w the kernel cv2.getGaussianKernel gives for this σ (renderer.js, folded onto the
 //            reflection period when the kernel is longer than the image), out-of-range indices
@@ -25,6 +31,12 @@ uniform int uMode;
 uniform ivec2 uAxis;           // mode 1: (1, 0) along rows, (0, 1) along columns
 uniform int uRadius;           // mode 1: taps −uRadius … uRadius (≤ 64)
 uniform vec4 uWeights[33];     // mode 1: w[k + uRadius] at [(k + uRadius) / 4][(k + uRadius) % 4]
+uniform bool uExcess;          // mode 0: the source is the linear page (take its excess), else an excess image
+uniform sampler2D uSrc1;       // mode 2: terms 1 and 2 (uSrc: term 0, the output's size)
+uniform sampler2D uSrc2;
+uniform ivec2 uSrc1Size;
+uniform ivec2 uSrc2Size;
+uniform vec3 uTermWeight;      // mode 2: BLOOM_WEIGHTS
 
 out vec4 fragColor;
 
@@ -54,11 +66,16 @@ void main() {
             float wy = overlap(e0.y, e1.y, j);
             for (int i = lo.x; i <= hi.x; ++i) {
                 float w = wy * overlap(e0.x, e1.x, i);
-                acc += w * bloomExcess(texelFetch(uSrc, ivec2(i, j), 0).rgb, uLumRow, uMaxExcess);
+                vec3 c = texelFetch(uSrc, ivec2(i, j), 0).rgb;
+                acc += w * (uExcess ? bloomExcess(c, uLumRow, uMaxExcess) : c);
                 wsum += w;
             }
         }
         fragColor = vec4(acc / wsum, 1.0);
+    } else if (uMode == 2) {
+        fragColor = vec4(uTermWeight.x * texelFetch(uSrc, o, 0).rgb
+                         + uTermWeight.y * upsampleLinear(uSrc1, uSrc1Size, uSrcSize, o)
+                         + uTermWeight.z * upsampleLinear(uSrc2, uSrc2Size, uSrcSize, o), 1.0);
     } else {
         int n = uAxis.x == 1 ? uSrcSize.x : uSrcSize.y;
         int p = uAxis.x == 1 ? o.x : o.y;

@@ -111,3 +111,28 @@ vec3 bloomExcess(vec3 rgb, vec3 lumRow, float maxExcess) {
     vec3 e = pos * ((y - 1.0) / y);
     return e * min(1.0, maxExcess / max(dot(e, lumRow), 1e-30));
 }
+
+// cv2.resize(INTER_LINEAR) of a src-sized float image to dst, at destination texel `texel`: source
+// position (x + ½)·src/dst − ½, its index clamped to the edge as cv2 does (weight 0 there).
+void linearTap(int x, int dst, int src, out int i0, out int i1, out float w) {
+    float f = (float(x) + 0.5) * (float(src) / float(dst)) - 0.5;
+    float s0 = floor(f);
+    w = f - s0;
+    i0 = int(s0);
+    if (i0 < 0) { w = 0.0; i0 = 0; }
+    if (i0 >= src - 1) { w = 0.0; i0 = src - 1; }
+    i1 = min(i0 + 1, src - 1);
+}
+vec3 upsampleLinear(sampler2D t, ivec2 src, ivec2 dst, ivec2 texel) {
+    int x0, x1, y0, y1;
+    float wx, wy;
+    linearTap(texel.x, dst.x, src.x, x0, x1, wx);
+    linearTap(texel.y, dst.y, src.y, y0, y1, wy);
+    vec3 t00 = texelFetch(t, ivec2(x0, y0), 0).rgb;
+    vec3 t10 = texelFetch(t, ivec2(x1, y0), 0).rgb;
+    vec3 t01 = texelFetch(t, ivec2(x0, y1), 0).rgb;
+    vec3 t11 = texelFetch(t, ivec2(x1, y1), 0).rgb;
+    vec3 top = t00 + (t10 - t00) * wx;
+    vec3 bot = t01 + (t11 - t01) * wx;
+    return top + (bot - top) * wy;
+}

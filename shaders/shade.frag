@@ -243,51 +243,21 @@ vec3 shade(ivec2 texel) {
 
 // --- bloom (color/bloom.py; bloom.frag makes its terms) ---------------------------------------
 // With bloom on the page is made in two passes: uPass 1 writes rgb_linear (before the clamp) to a
-// float page, bloom.frag blurs its capped excess, and uPass 2 adds the glare and finishes:
-//   out = rgb + s · (Σ_i w_i · upsample_i − e),  e = bloomExcess(rgb)   (bloom.bloom step 4)
-// upsample_i = cv2.INTER_LINEAR of term i's small image to the page (half-texel centres, the
-// source index clamped to the edge, as cv2.resize does).
+// float page, bloom.frag blurs its capped excess and sums the weighted terms at the finest term's
+// size (uMode 2), and uPass 2 adds the glare and finishes:
+//   out = rgb + s · (spread − e),  e = bloomExcess(rgb)   (bloom.bloom step 4)
+// spread = cv2.INTER_LINEAR of that sum to the page (common.glsl upsampleLinear).
 uniform int uPass;              // 0: proof (shade, clamp, encode); 1: rgb_linear out; 2: bloom + finish
 uniform sampler2D uLinear;      // uPass 2: the float page uPass 1 wrote
-uniform sampler2D uBloom0;      // uPass 2: the three terms' blurred small images (BLOOM_SIGMA_MM)
-uniform sampler2D uBloom1;
-uniform sampler2D uBloom2;
-uniform ivec2 uBloomSize[3];    // their sizes
-uniform vec3 uBloomWeight;      // BLOOM_WEIGHTS
+uniform sampler2D uBloom;       // uPass 2: Σ wᵢ · termᵢ at the finest term's size (bloom.frag uMode 2)
+uniform ivec2 uBloomSize;       // its size
 uniform float uBloomStrength;   // s
 uniform vec3 uLumRow;           // bloom.display_luminance_row
 uniform float uMaxExcess;       // bloom.BLOOM_MAX_EXCESS
 
-// One axis of cv2.INTER_LINEAR's source position: (index, weight of index + 1).
-void linearTap(int x, int dst, int src, out int i0, out int i1, out float w) {
-    float f = (float(x) + 0.5) * (float(src) / float(dst)) - 0.5;
-    float s0 = floor(f);
-    w = f - s0;
-    i0 = int(s0);
-    if (i0 < 0) { w = 0.0; i0 = 0; }
-    if (i0 >= src - 1) { w = 0.0; i0 = src - 1; }
-    i1 = min(i0 + 1, src - 1);
-}
-
-vec3 upsampleTerm(sampler2D t, ivec2 size, ivec2 texel) {
-    int x0, x1, y0, y1;
-    float wx, wy;
-    linearTap(texel.x, uPageSize.x, size.x, x0, x1, wx);
-    linearTap(texel.y, uPageSize.y, size.y, y0, y1, wy);
-    vec3 t00 = texelFetch(t, ivec2(x0, y0), 0).rgb;
-    vec3 t10 = texelFetch(t, ivec2(x1, y0), 0).rgb;
-    vec3 t01 = texelFetch(t, ivec2(x0, y1), 0).rgb;
-    vec3 t11 = texelFetch(t, ivec2(x1, y1), 0).rgb;
-    vec3 top = t00 + (t10 - t00) * wx;
-    vec3 bot = t01 + (t11 - t01) * wx;
-    return top + (bot - top) * wy;
-}
-
 vec3 withBloom(ivec2 texel) {
     vec3 rgb = texelFetch(uLinear, texel, 0).rgb;
-    vec3 spread = uBloomWeight.x * upsampleTerm(uBloom0, uBloomSize[0], texel)
-                + uBloomWeight.y * upsampleTerm(uBloom1, uBloomSize[1], texel)
-                + uBloomWeight.z * upsampleTerm(uBloom2, uBloomSize[2], texel);
+    vec3 spread = upsampleLinear(uBloom, uBloomSize, uPageSize, texel);
     return rgb + uBloomStrength * (spread - bloomExcess(rgb, uLumRow, uMaxExcess));
 }
 

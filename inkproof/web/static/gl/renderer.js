@@ -360,6 +360,8 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     if (key === state.bloomKey) return;
     dropTexture(state.linear);
     for (const t of state.bloomTerms) { dropTexture(t.a); dropTexture(t.b); }
+    dropTexture(state.bloomSum);
+    state.bloomSum = null;
     state.linear = null;
     state.bloomTerms = [];
     state.bloomKey = key;
@@ -369,23 +371,32 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     state.bloomTerms = bloomTerms(sc.width, sc.height, sc.dpi, sc.bloom).map((t) => ({
       ...t, a: floatTexture(cubeFormat, t.width, t.height), b: floatTexture(cubeFormat, t.width, t.height),
     }));
+    const t0 = state.bloomTerms[0];
+    state.bloomSum = floatTexture(cubeFormat, t0.width, t0.height);
   }
 
-  // The glare terms of the float page: capped excess area-resampled to each term's size, then
-  // blurred along rows and along columns (bloom.frag); each ends in its texture a.
+  // The glare of the float page (bloom.frag): the finest term's capped excess area-resampled from
+  // the page, the coarser terms' from that image (all before any blur overwrites it); each blurred
+  // along rows (a → b) and along columns (b → a); their weighted sum at the finest term's size in
+  // bloomSum, which the finishing pass upsamples.
   function bloomPasses() {
     const sc = state.scene;
     const lum = sc.bloom.luminance_row;
     const weights4 = new Float32Array(33 * 4);
-    for (const t of state.bloomTerms) {
-      const view = [0, 0, t.width, t.height];
-      pass('bloom', t.a, view, [['uSrc', state.linear]], (u) => {
+    const terms = state.bloomTerms;
+    terms.forEach((t, i) => {
+      const [src, w, h] = i === 0 ? [state.linear, sc.width, sc.height] : [terms[0].a, terms[0].width, terms[0].height];
+      pass('bloom', t.a, [0, 0, t.width, t.height], [['uSrc', src]], (u) => {
         gl.uniform1i(u.uMode, 0);
-        gl.uniform2i(u.uSrcSize, sc.width, sc.height);
-        gl.uniform2f(u.uScale, sc.width / t.width, sc.height / t.height);
+        gl.uniform1i(u.uExcess, i === 0 ? 1 : 0);
+        gl.uniform2i(u.uSrcSize, w, h);
+        gl.uniform2f(u.uScale, w / t.width, h / t.height);
         gl.uniform3f(u.uLumRow, lum[0], lum[1], lum[2]);
         gl.uniform1f(u.uMaxExcess, sc.bloom.max_excess);
       });
+    });
+    for (const t of terms) {
+      const view = [0, 0, t.width, t.height];
       for (const [axis, src, dst] of [['x', t.a, t.b], ['y', t.b, t.a]]) {
         const k = t[axis];
         weights4.fill(0);
@@ -399,6 +410,15 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
         });
       }
     }
+    const [t0, t1, t2] = terms;
+    const wts = sc.bloom.weights;
+    pass('bloom', state.bloomSum, [0, 0, t0.width, t0.height], [['uSrc', t0.a], ['uSrc1', t1.a], ['uSrc2', t2.a]], (u) => {
+      gl.uniform1i(u.uMode, 2);
+      gl.uniform2i(u.uSrcSize, t0.width, t0.height);
+      gl.uniform2i(u.uSrc1Size, t1.width, t1.height);
+      gl.uniform2i(u.uSrc2Size, t2.width, t2.height);
+      gl.uniform3f(u.uTermWeight, wts[0], wts[1], wts[2]);
+    });
   }
 
   async function applyScene(sc) {
@@ -691,14 +711,12 @@ export async function createRenderer(canvas, scene, { fetchBinary, fetchText }) 
     const terms = state.bloomTerms;
     const textures = [['uLayers', state.layers], ['uNormals', state.normals || state.dfg], ['uEnv', state.atlas],
       ['uDFG', state.dfg], ['uEncode', state.encodeTable || state.dfg], ['uLevel', state.level],
-      ['uLinear', finishing ? state.linear : state.dfg],
-      ...[0, 1, 2].map((i) => [`uBloom${i}`, finishing ? terms[i].a : state.dfg])];
+      ['uLinear', finishing ? state.linear : state.dfg], ['uBloom', finishing ? state.bloomSum : state.dfg]];
     rectPass('shade', uPass === 1 ? state.linear : state.page, [sc.width, sc.height], mesh, textures, (u) => {
       gl.uniform1i(u.uPass, uPass);
       if (finishing) {
         const b = sc.bloom;
-        gl.uniform2iv(u.uBloomSize, new Int32Array(terms.flatMap((t) => [t.width, t.height])));
-        gl.uniform3f(u.uBloomWeight, b.weights[0], b.weights[1], b.weights[2]);
+        gl.uniform2i(u.uBloomSize, terms[0].width, terms[0].height);
         gl.uniform1f(u.uBloomStrength, opts.bloom);
         gl.uniform3f(u.uLumRow, b.luminance_row[0], b.luminance_row[1], b.luminance_row[2]);
         gl.uniform1f(u.uMaxExcess, b.max_excess);
