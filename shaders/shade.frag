@@ -255,12 +255,36 @@ vec3 shade(ivec2 texel) {
     return diffuse + metallic * spec;
 }
 
+// --- bloom (color/bloom.py; bloom.frag makes its terms) ---------------------------------------
+// With bloom on the page is made in two passes: uPass 1 writes rgb_linear (before the clamp) to a
+// float page, bloom.frag blurs its capped excess and sums the weighted terms at the finest term's
+// size (uMode 2), and uPass 2 adds the glare and finishes:
+//   out = rgb + s · (spread − e),  e = bloomExcess(rgb)   (bloom.bloom step 4)
+// spread = cv2.INTER_LINEAR of that sum to the page (common.glsl upsampleLinear).
+uniform int uPass;              // 0: proof (shade, clamp, encode); 1: rgb_linear out; 2: bloom + finish
+uniform sampler2D uLinear;      // uPass 2: the float page uPass 1 wrote
+uniform sampler2D uBloom;       // uPass 2: Σ wᵢ · termᵢ at the finest term's size (bloom.frag uMode 2)
+uniform ivec2 uBloomSize;       // its size
+uniform float uBloomStrength;   // s
+uniform vec3 uLumRow;           // bloom.display_luminance_row
+uniform float uMaxExcess;       // bloom.BLOOM_MAX_EXCESS
+
+vec3 withBloom(ivec2 texel) {
+    vec3 rgb = texelFetch(uLinear, texel, 0).rgb;
+    vec3 spread = upsampleLinear(uBloom, uBloomSize, uPageSize, texel);
+    return rgb + uBloomStrength * (spread - bloomExcess(rgb, uLumRow, uMaxExcess));
+}
+
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);  // (column, row); row 0 = the top of the page
-    if (uMetalOnly && (texelFetch(uLayers, texel, 0).w & 0x7fff0000u) == 0u) {
+    if (uPass == 2) {
+        fragColor = vec4(encode(clampHighlights(withBloom(texel))), 1.0);
+    } else if (uMetalOnly && (texelFetch(uLayers, texel, 0).w & 0x7fff0000u) == 0u) {
         // redrawing the metal tiles: a texel without metal keeps the proof the whole-page pass
         // drew (discard, and a branch the whole quad takes, so none of the work below runs)
         discard;
+    } else if (uPass == 1) {
+        fragColor = vec4(shade(texel), 1.0);
     } else {
         fragColor = vec4(encode(clampHighlights(shade(texel))), 1.0);
     }

@@ -71,6 +71,14 @@ CONNECTION_TIMEOUT_S = 30.0
 #: arrived within this many seconds, else the connection is closed (a client trickling its
 #: header a byte at a time cannot hold a thread; a 64 MiB body on loopback takes < 1 s).
 REQUEST_DEADLINE_S = 15.0
+#: The viewer's eye (mm, screen frame) before a head is tracked or the pointer moves, unless --eye
+#: gives one: 100 mm right of the screen centre, 50 mm above it, 400 mm away (a user at a laptop).
+#: From tracking.DEFAULT_EYE_MM, straight in front, the example card's gold under the default
+#: `studio` preset reflects only the dim middle of the room: an olive gradient, panel L* 55–66
+#: (2nd–98th percentile, benchmarks/metal_look.py's measure). From here its top reflects the dark
+#: curtain and its lower corner the softbox: L* 63–88 in one view, a highlight and a dark
+#: reflection — what tells metal from paint (issue #12). `inkproof proof` keeps its own default.
+VIEWER_DEFAULT_EYE_MM = (100.0, 50.0, 400.0)
 #: Connections served at once (one thread each); one more is answered 503 and closed at once.
 #: A browser opens at most 6 per origin.
 MAX_CONNECTIONS = 64
@@ -182,9 +190,9 @@ class ViewServer:
         self._base_job = job
         self._normals = normals
         self._frozen = frame
-        # the page has no bloom pass yet (docs/model.md §9.1): its proofs and their Python reference
-        # are made without it, so that what is saved is what is shown
-        self.settings = dataclasses.replace(render_settings(opts), bloom=0.0)
+        # --bloom as `inkproof proof` takes it: the page's bloom passes (shaders/bloom.frag) show
+        # it, its own control can change it, and a saved proof is made with what is shown
+        self.settings = render_settings(opts)
         from inkproof.render import job_library
         self._library = job_library(job, self.settings, InkLibrary.load(self.settings.ink_files))  # + the job's own
         self._library.resolve(job.names, source=job.source)  # unknown inks: InkError before serving
@@ -200,8 +208,8 @@ class ViewServer:
             envmod.load_environment(self._env_file, face_size=16)  # a bad --env fails now, one line
         self.environment_name = "file" if self._env_file else (env_opt or "studio")
         eye = opts.get("eye")
-        from inkproof.tracking import DEFAULT_EYE_MM, HeadTracker
-        self.default_eye_mm = tuple(float(v) for v in (eye if eye is not None else DEFAULT_EYE_MM))
+        from inkproof.tracking import HeadTracker
+        self.default_eye_mm = tuple(float(v) for v in (eye if eye is not None else VIEWER_DEFAULT_EYE_MM))
         if len(self.default_eye_mm) != 3 or not all(map(math.isfinite, self.default_eye_mm)) \
                 or self.default_eye_mm[2] <= 0:
             raise InputError(f"--eye must be finite and in front of the screen (z > 0), got {eye!r}")
@@ -543,6 +551,9 @@ class ViewServer:
             raise InputError(f"clamp must be hue or clip, got {clamp!r}")
         if view_model not in ("per-pixel", "directional"):
             raise InputError(f"view_model must be per-pixel or directional, got {view_model!r}")
+        bloom = body.get("bloom", static.settings.bloom)
+        if isinstance(bloom, bool) or not isinstance(bloom, (int, float)) or not 0 <= bloom <= 1:
+            raise InputError(f"bloom must be a number from 0 (off) to 1, got {bloom!r}")
         with self._track_lock:
             has_frame, eye_now = self._last_frame is not None, self._eye_mm
         spec = body.get("environment") or ("webcam" if has_frame or body.get("frame") else scene["environment"])
@@ -554,9 +565,9 @@ class ViewServer:
             raise InputError(f"eye_mm must be three numbers (mm), got {eye!r}")
         env = self._environment(spec, body.get("frame"))
         view_static = dataclasses.replace(static, settings=dataclasses.replace(
-            static.settings, clamp=clamp, view_model=view_model))
+            static.settings, clamp=clamp, view_model=view_model, bloom=float(bloom)))
         setup = ViewSetup(env, tuple(float(v) for v in eye), str(body.get("eye_source") or "viewer (inkproof view)"))
-        extra = {"clamp": clamp, "view_model": view_model, "environment_option": spec,
+        extra = {"clamp": clamp, "view_model": view_model, "bloom": float(bloom), "environment_option": spec,
                  "webcam": "browser camera" if spec == "webcam" else None, "scene_version": scene["version"]}
         stem = Path(str(static.job.source)).stem
         with self._save_lock:
