@@ -24,7 +24,8 @@ Measured per environment (CIELAB L* of the displayed pixels, D50, through the di
 
 Written to ``DIR/metal_look-LABEL.csv`` (long format ``environment, view, metric, value``) and a
 chart ``DIR/metal_look-LABEL.png`` (within-view L* ranges per environment; with ``--compare CSV``
-the other run's figures beside as hollow markers). The last line of stdout is one JSON object with
+the other run's figures beside as hollow markers, and printed beside, ``before`` in the JSON).
+The last line of stdout is one JSON object with
 the figures. Every figure is measured when the script runs.
 """
 
@@ -87,19 +88,25 @@ def clamp_figures(static, environment, eye) -> dict:
 
 
 def environments(face_size: int):
-    """(name, environment, own eye or None) for every preset and every example webcam frame."""
-    from inkproof import tracking
+    """(name, environment builder, own eye or None) for every preset and every example webcam frame.
+
+    Both through ``commands.view_setup``, the function ``inkproof proof`` builds its light with:
+    ``--env NAME`` for a preset, ``--webcam FRAME`` for a frame — for an 8-bit frame that is the
+    frame with its clipped lights reinstated (``light.scene_referred_frame``, the default since the
+    light model; ``recover=False`` is the display-referred frame as before it), and the eye of
+    the head tracked in it."""
+    from inkproof.commands import view_setup
     from inkproof.gloss import environment as envmod
-    from inkproof.io.camera import load_frame
+
+    def opts(**kw):
+        return {"webcam": None, "env": None, "eye": None, "cube_size": None, **kw}
 
     for name in envmod.preset_names():
-        yield name, (lambda n=name: envmod.environment_from_preset(n, face_size=face_size)), None
+        yield name, (lambda n=name: view_setup(opts(env=n), face_size=face_size).environment), None
     for path in sorted((ROOT / "examples" / "frames").glob("*.jpg")):
-        def build(p=path):
-            return envmod.environment_from_frame(load_frame(str(p)), face_size=face_size)
-        pose = tracking.locate_head(load_frame(str(path)))
-        own = tuple(float(v) for v in pose.eye_mm) if pose.found else None
-        yield f"frame:{path.name}", build, own
+        setup = view_setup(opts(webcam=str(path)), face_size=face_size)
+        own = setup.eye_mm if setup.eye_source == "face" else None
+        yield f"frame:{path.name}", (lambda e=setup.environment: e), own
 
 
 def demo_eyes() -> dict:
@@ -114,6 +121,22 @@ def demo_eyes() -> dict:
     eyes["default"] = DEFAULT_EYE_MM
     eyes["readme"] = README_EYE_MM
     return eyes
+
+
+def figures_of(rows: list[dict]) -> dict:
+    """Per environment, the figures of a metal_look CSV (long format) as the JSON summary has
+    them: ``view_L_range`` per view, ``sweep`` and the clamp figures (the compared run)."""
+    out: dict = {}
+    for r in rows:
+        e = out.setdefault(r["environment"], {"view_L_range": {}, "sweep": {}})
+        value = float(r["value"])
+        if r["view"] == "sweep":
+            e["sweep"][r["metric"]] = round(value, 2)
+        elif r["metric"] == "L_range":
+            e["view_L_range"][r["view"]] = round(value, 2)
+        elif r["metric"].startswith("clamp_"):
+            e[r["metric"]] = round(value, 4)
+    return out
 
 
 def chart(rows: list[dict], compare: list[dict] | None, path: Path, label: str) -> None:
@@ -215,15 +238,25 @@ def main(argv=None) -> int:
         w = csv.DictWriter(f, ["environment", "view", "metric", "value"])
         w.writeheader()
         w.writerows(rows)
+    compare = None
+    if args.compare:
+        with open(args.compare, newline="") as f:
+            compare = list(csv.DictReader(f))
+        before = figures_of(compare)
+        for name, s in summary.items():
+            s["before"] = before.get(name)
     for name, s in summary.items():
         print(f"{name:32s} L* range per view {s['view_L_range']}  sweep {s['sweep']['L_range_min']:.1f}–"
               f"{s['sweep']['L_range_max']:.1f} (mean L* moves {s['sweep']['L_mean_range']:.1f})  "
               f"hue≠clip {100 * s['clamp_differ_share']:.1f} % of panel, max Δh {s['clamp_max_dhue_deg']:.1f}°")
+        b = s.get("before")
+        if b:
+            print(f"{'  before (' + Path(args.compare).name + ')':32s} L* range per view {b['view_L_range']}  "
+                  f"sweep {b['sweep'].get('L_range_min', float('nan')):.1f}–{b['sweep'].get('L_range_max', float('nan')):.1f} "
+                  f"(mean L* moves {b['sweep'].get('L_mean_range', float('nan')):.1f})  "
+                  f"hue≠clip {100 * b.get('clamp_differ_share', float('nan')):.1f} % of panel, "
+                  f"max Δh {b.get('clamp_max_dhue_deg', float('nan')):.1f}°")
     if have_matplotlib():
-        compare = None
-        if args.compare:
-            with open(args.compare, newline="") as f:
-                compare = list(csv.DictReader(f))
         chart(rows, compare, out / f"metal_look-{args.label}.png", args.label)
     bloom = getattr(static.settings, "bloom", None)
     print(json.dumps({"benchmark": "metal_look", "label": args.label, "quick": args.quick,
