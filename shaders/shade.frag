@@ -65,6 +65,7 @@ const float RELIEF_MAX = 4.0;
 const float MIN_LENGTH = 1e-12;
 // clamp.py: MAX_WHITENING (at most half the chroma traded for lightness), _HUGE.
 const float MAX_WHITENING = 0.5;
+const float WHITENING_FULL_STOPS = 6.0;  // clamp.WHITENING_FULL_STOPS
 const float HUGE_VALUE = 1.0e6;
 // clut.py: CIE ε = 216/24389, κ = 24389/27; the ICC D50 white (PCS), XYZ_D50.
 const float LAB_EPS = 216.0 / 24389.0;
@@ -142,7 +143,9 @@ vec3 clampHighlights(vec3 rgb) {
     vec3 lab_c = xyzToLab(uXyzFromDisplay * scaled);
     float target_l = min(L_src, 100.0);
     float room = max(100.0 - lab_c.x, 1e-6);
-    float s = clamp((target_l - lab_c.x) / room, 0.0, MAX_WHITENING);
+    // clamp.whitening_limit: MAX_WHITENING · clip(log2(peak) / WHITENING_FULL_STOPS, 0, 1)
+    float limit = MAX_WHITENING * clamp(log2(peak) / WHITENING_FULL_STOPS, 0.0, 1.0);
+    float s = min(max((target_l - lab_c.x) / room, 0.0), limit);
     vec3 lab_new = lab_c + s * (vec3(100.0, 0.0, 0.0) - lab_c);
     vec3 rgb_new = uDisplayFromXyz * labToXyz(lab_new);
     rgb_new = rgb_new / max(max3(rgb_new), 1.0);

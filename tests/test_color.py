@@ -290,6 +290,26 @@ def test_hue_clamp_keeps_at_least_half_the_chroma():
     assert c_out >= (1 - MAX_WHITENING) * c_scaled * 0.98
 
 
+def test_hue_clamp_whitens_more_the_further_a_highlight_is_over_white():
+    """The roll-off spans the light a webcam environment has (clamp.whitening_limit): gold's
+    reflectance (Johnson & Christy, profiles/inks/metallic.toml) 1.5× over white keeps nearly all
+    of its chroma, 8× over loses some, 64× and more loses at most MAX_WHITENING; before, every
+    highlight from 1.25× white on was one flat cream with half the chroma (C* 16 against 31)."""
+    from inkproof.color.clamp import WHITENING_FULL_STOPS, whitening_limit
+
+    gold = np.array([0.957, 0.792, 0.408], np.float32)
+    c_scaled = np.hypot(*_lab(gold[None])[0, 1:])
+    chroma = [float(np.hypot(*_lab(clamp_highlights(gold[None] * k))[0, 1:])) for k in (1.5, 8.0, 64.0, 1e4)]
+    assert chroma[0] > 0.95 * c_scaled
+    assert chroma[0] > chroma[1] > chroma[2] + 1.0
+    assert chroma[2] == pytest.approx(chroma[3], abs=0.2)           # from 2^6 on: the limit
+    assert chroma[3] >= (1 - MAX_WHITENING) * c_scaled * 0.98
+    lightness = [float(_lab(clamp_highlights(gold[None] * k))[0, 0]) for k in (1.5, 8.0, 64.0)]
+    assert lightness[0] < lightness[1] < lightness[2]               # brighter light, lighter colour
+    np.testing.assert_allclose(whitening_limit(np.array([0.5, 1.0, 2.0 ** WHITENING_FULL_STOPS, 1e9])),
+                               [0.0, 0.0, MAX_WHITENING, MAX_WHITENING], atol=1e-6)
+
+
 @pytest.mark.parametrize("method", ["hue", "clip"])
 def test_clamp_survives_zero_negative_huge_nan_and_inf(method):
     rgb = np.array([[0, 0, 0], [-1, 2, 0.5], [1e30, 1e30, 1e29], [np.nan, 1, 2], [np.inf, 0, 0],
