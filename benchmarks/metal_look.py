@@ -136,6 +136,8 @@ def figures_of(rows: list[dict]) -> dict:
             e["view_L_range"][r["view"]] = round(value, 2)
         elif r["metric"].startswith("clamp_"):
             e[r["metric"]] = round(value, 4)
+        elif r["metric"] in ("L_p2", "L_p98"):
+            e.setdefault("view_L_p2_p98", {}).setdefault(r["view"], [None, None])[r["metric"] == "L_p98"] = round(value, 1)
     return out
 
 
@@ -184,7 +186,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     ap.add_argument("--label", default="now", help="name of this run in the output files")
     ap.add_argument("--compare", help="a metal_look-*.csv of another run, charted beside")
+    ap.add_argument("--from-csv", help="measure nothing: print and chart this earlier run's CSV "
+                                       "(with --compare beside it)")
     args = ap.parse_args(argv)
+    if args.from_csv:
+        with open(args.from_csv, newline="") as f:
+            rows = list(csv.DictReader(f))
+        return report(rows, figures_of(rows), args, {"from_csv": Path(args.from_csv).name})
 
     from rich.progress import Progress
 
@@ -238,6 +246,16 @@ def main(argv=None) -> int:
         w = csv.DictWriter(f, ["environment", "view", "metric", "value"])
         w.writeheader()
         w.writerows(rows)
+    return report(rows, summary, args, {"quick": args.quick, "sweep_views": n_sweep,
+                                        "bloom": getattr(static.settings, "bloom", None),
+                                        "seconds": round(time.perf_counter() - t0, 1)})
+
+
+def report(rows: list[dict], summary: dict, args, extra: dict) -> int:
+    """Print the figures per environment (with ``--compare``'s beside), chart them, and print the
+    JSON line."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     compare = None
     if args.compare:
         with open(args.compare, newline="") as f:
@@ -258,10 +276,7 @@ def main(argv=None) -> int:
                   f"max Δh {b.get('clamp_max_dhue_deg', float('nan')):.1f}°")
     if have_matplotlib():
         chart(rows, compare, out / f"metal_look-{args.label}.png", args.label)
-    bloom = getattr(static.settings, "bloom", None)
-    print(json.dumps({"benchmark": "metal_look", "label": args.label, "quick": args.quick,
-                      "sweep_views": n_sweep, "bloom": bloom, "seconds": round(time.perf_counter() - t0, 1),
-                      "environments": summary}))
+    print(json.dumps({"benchmark": "metal_look", "label": args.label, **extra, "environments": summary}))
     return 0
 
 
