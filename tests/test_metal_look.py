@@ -30,7 +30,7 @@ def _panel(static):
     return g.index[g.metallic > 0.5]
 
 
-@pytest.mark.parametrize("preset", ["studio", "studio_bulbs", "office", "overcast"])
+@pytest.mark.parametrize("preset", envmod.preset_names())  # every preset, a new one too
 def test_hue_and_clip_clamps_differ_on_the_example_card_under_every_preset(card, preset):
     env = envmod.environment_from_preset(preset, face_size=render.face_size_for(card.gloss))
     best = (0.0, 0.0)
@@ -78,7 +78,7 @@ def test_turned_equirect_roll_equals_resampling_and_turns_plus_z_towards_plus_x(
 
 
 
-@pytest.mark.parametrize("preset", ["studio", "studio_bulbs", "office", "overcast"])
+@pytest.mark.parametrize("preset", envmod.preset_names())  # every preset, a new one too
 def test_every_preset_shows_the_panel_a_highlight_and_a_dark_reflection_in_one_view(card, preset):
     """The gold panel's L* spread (p98 − p2 of its pixels) within one view from the README's eyes:
     matte paint has ~2 (main before the presets were turned: 2.2 for studio from every eye)."""
