@@ -78,22 +78,29 @@ def test_turned_equirect_roll_equals_resampling_and_turns_plus_z_towards_plus_x(
 
 
 
+#: A highlight: the panel's brightest pixels (p98) at L* ≥ 90, the reflection of a light at display
+#: white or over it (gold's reflectance of white, Johnson & Christy's f0, is L* 91.9; docs/model.md
+#: §9.2). A dark reflection: its darkest (p2) at L* ≤ 70, a part of the room at most about half
+#: of white. Both in one view: what matte paint (L* range ~2) never shows.
+HIGHLIGHT_L, DARK_L = 90.0, 70.0
+
+
 @pytest.mark.parametrize("preset", envmod.preset_names())  # every preset, a new one too
 def test_every_preset_shows_the_panel_a_highlight_and_a_dark_reflection_in_one_view(card, preset):
-    """The gold panel's L* spread (p98 − p2 of its pixels) within one view from the README's eyes:
-    matte paint has ~2 (main before the presets were turned: 2.2 for studio from every eye)."""
+    """From one of the README's eyes the gold panel holds both a highlight and a dark reflection
+    (L* p98 and p2 of its pixels, displayed); main at 6e12c4b: studio never did (its best view
+    61 … 75, no highlight)."""
     from inkproof.color import icc
 
     env = envmod.environment_from_preset(preset, face_size=render.face_size_for(card.gloss))
     xyz_from_rgb = np.linalg.inv(icc.display_from_xyz_d50("sRGB")).astype(np.float32)
-    spreads = []
+    views = []
     for eye in README_EYES_MM:
         shown = render.finish(card, render.render_view(card, env, eye)).reshape(-1, 3)[_panel(card)]
         lightness = icc.xyz_to_lab(icc.transfer_decode(shown, "sRGB") @ xyz_from_rgb.T)[:, 0]
-        lo, hi = np.percentile(lightness, [2, 98])
-        spreads.append(hi - lo)
-    # benchmarks/metal_look.py: the best README view 14-26 L* per preset; bound 10
-    assert max(spreads) >= 10.0, f"{preset}: panel L* spread per view {np.round(spreads, 1)}"
+        views.append(tuple(float(v) for v in np.percentile(lightness, [2, 98])))
+    assert any(lo <= DARK_L and hi >= HIGHLIGHT_L for lo, hi in views), \
+        f"{preset}: panel L* p2 … p98 per README eye {[(round(lo, 1), round(hi, 1)) for lo, hi in views]}"
 
 
 def test_turned_equirect_roll_turns_plus_x_towards_plus_y():
