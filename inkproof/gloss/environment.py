@@ -1195,7 +1195,7 @@ def environment_from_equirect(path_or_array, *, face_size: int = 256,
 _PRESETS: dict[str, tuple[str, str, tuple[float, float, float], float]] = {
     "studio": ("studio_small_03_1k.hdr",
                "photo studio: large octagonal softbox, round ceiling softbox, white cyclorama, "
-               "black curtains (Poly Haven studio_small_03, CC0)", (90.0, -30.0, -40.0), 1.0),
+               "black curtains (Poly Haven studio_small_03, CC0)", (60.0, -30.0, -40.0), 1.0),
     "studio_bulbs": ("studio.exr",
                      "the same kind of studio lit by bare bulb lamps: small, hard highlights "
                      "(Blender studio light by Greg Zaal, CC0)", (97.5, -30.0, 0.0), 0.0),
