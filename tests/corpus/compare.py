@@ -1,0 +1,276 @@
+"""The corpus and its independent check, shared by ``tests/test_corpus.py`` and ``benchmarks/corpus.py``.
+
+``manifest.toml`` lists every file of ``tests/corpus/``: where it came from (repository, path,
+commit, licence), its sha256 and what it exercises. This module runs the CLI on a file as a
+process (``run_cli``), classifies the outcome (``outcome``), and compares a PDF page's proof with
+an independent render of the same page (``delta_e_page``).
+
+What the comparison holds equal and what it tests:
+
+* the proof: ``inkproof proof FILE --page N --dpi D --press P --display Rec2020 --bits 16 -o X.tif``
+  (a wide-gamut display so that no press colour is clipped by the display, 16 bits so that the
+  display encoding adds < 0.01 ΔE00); its display leg is undone exactly — the display profile's
+  TRCs and matrix (``inkproof.color.icc.transfer_decode`` and the inverse of ``display_from_xyz_d50``:
+  the proof maps the PCS D50 white to display white, so this is relative colorimetric) — giving the
+  proof's CIELAB D50;
+* the reference: Ghostscript (another rasteriser and another PDF interpreter) renders the same page
+  to 8-bit CMYK (``tiff32nc``, which carries overprint out in its CMYK planes and paints spots
+  through their alternate space and tint transform), the same box (TrimBox: ``-dUseTrimBox``) and
+  dpi, anti-aliased like MuPDF (``-dTextAlphaBits=4 -dGraphicsAlphaBits=4``); with the press profile
+  as both DefaultCMYK and output profile (so that DeviceCMYK passes through unchanged and RGB, Lab
+  and ICC content is converted to the press), then LittleCMS (liblcms2 through ctypes, float Lab
+  output) converts its CMYK to CIELAB D50 through the same press profile and the same intent.
+
+So what is compared is the rasteriser (geometry, anti-aliasing, overprint, shadings), the
+handling of spot alternates and of non-CMYK content, the spot compositing model and the float
+CMYK → Lab evaluation of ``inkproof.color.clut`` against LittleCMS. Metallic pixels are left out
+(the proof draws metal, Ghostscript the alternate): they are found on the page's plates from
+Ghostscript's ``tiffsep`` (any coverage of a metallic ink, dilated by one pixel for anti-aliasing).
+ΔE00 is CIEDE2000 (CIE 142-2001) from colour-science.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import glob
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+CORPUS = Path(__file__).resolve().parent
+REPO = CORPUS.parent.parent
+MANIFEST = CORPUS / "manifest.toml"
+INKPROOF = [sys.executable, "-m", "inkproof"]
+#: Display used for the compared proofs: wide enough for every press colour (FOGRA39 lies inside
+#: Rec. 2020), so that the display clamp does not enter the figure.
+COMPARE_DISPLAY = "rec2020"
+
+
+def manifest() -> list[dict]:
+    """The manifest's entries (``[[file]]`` tables), each with ``path`` relative to tests/corpus."""
+    with open(MANIFEST, "rb") as f:
+        return tomllib.load(f)["file"]
+
+
+@dataclass
+class Outcome:
+    """One CLI run: ``kind`` is "ok" (exit 0 and, for proof, the output exists), "refused" (exit 2, one
+    stderr line naming the file, no traceback, no output left) or "failed" (anything else), with
+    ``reason`` the one line or what went wrong."""
+    kind: str
+    exit_code: int
+    reason: str
+    stderr: str
+
+
+def run_cli(args: list[str], *, timeout: float = 600.0, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``python -m inkproof ARGS`` as a process (the installed package, stdin closed)."""
+    env = dict(os.environ)
+    env.pop("INKPROOF_TRACEBACK", None)
+    return subprocess.run(INKPROOF + args, capture_output=True, text=True, timeout=timeout,
+                          cwd=cwd or REPO, env=env, stdin=subprocess.DEVNULL)
+
+
+def outcome(proc: subprocess.CompletedProcess, job: Path, output: Path | None,
+            ok_codes: tuple[int, ...] = (0,)) -> Outcome:
+    """Classify a run of the CLI on ``job`` (see ``Outcome``). ``output``: the file a proof must write
+    on success and must not leave on a refusal (None for commands whose output is optional)."""
+    err = proc.stderr
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if ln.startswith("inkproof: error:")]
+    if "Traceback (most recent call last)" in err:
+        return Outcome("failed", proc.returncode, "traceback on stderr", err)
+    if proc.returncode in ok_codes:
+        if output is not None and not output.is_file():
+            return Outcome("failed", proc.returncode, "exit 0 but no output file", err)
+        return Outcome("ok", proc.returncode, "", err)
+    if proc.returncode == 2:
+        if len(errors) != 1:
+            return Outcome("failed", 2, f"exit 2 with {len(errors)} error lines", err)
+        if str(job) not in errors[0] and job.name not in errors[0]:
+            return Outcome("failed", 2, f"error line does not name the file: {errors[0]}", err)
+        if output is not None and (output.exists() or _partial(output)):
+            return Outcome("failed", 2, "refused but left an output file", err)
+        return Outcome("refused", 2, errors[0].split(": ", 2)[-1], err)
+    return Outcome("failed", proc.returncode, f"exit {proc.returncode}: {lines[-1] if lines else '(no stderr)'}", err)
+
+
+def _partial(output: Path) -> bool:
+    return any(p != str(output) for p in glob.glob(str(output.parent / (output.name + "*"))))
+
+
+# ---------------------------------------------------------------------------------------------
+# LittleCMS through ctypes: CMYK 8 bit → CIELAB D50 float (Pillow's ImageCms stops at 8-bit Lab).
+
+_TYPE_CMYK_8 = (6 << 16) | (4 << 3) | 1                 # COLORSPACE_SH(PT_CMYK) | CHANNELS_SH(4) | BYTES_SH(1)
+_TYPE_LAB_DBL = (1 << 22) | (10 << 16) | (3 << 3) | 0   # FLOAT_SH(1) | COLORSPACE_SH(PT_Lab) | CHANNELS_SH(3) | BYTES_SH(0)
+_INTENTS = {"relative": 1, "absolute": 3}
+
+
+def _lcms():
+    name = ctypes.util.find_library("lcms2")
+    candidates = [name] if name else []
+    import PIL
+    candidates += sorted(glob.glob(str(Path(PIL.__file__).parent.parent / "pillow.libs" / "liblcms2*")))
+    for c in candidates:
+        try:
+            lib = ctypes.CDLL(c)
+        except OSError:
+            continue
+        lib.cmsOpenProfileFromMem.restype = ctypes.c_void_p
+        lib.cmsOpenProfileFromMem.argtypes = [ctypes.c_char_p, ctypes.c_uint32]
+        lib.cmsCreateLab4Profile.restype = ctypes.c_void_p
+        lib.cmsCreateLab4Profile.argtypes = [ctypes.c_void_p]
+        lib.cmsCreateTransform.restype = ctypes.c_void_p
+        lib.cmsCreateTransform.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_void_p,
+                                           ctypes.c_uint32, ctypes.c_uint32, ctypes.c_uint32]
+        lib.cmsDoTransform.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint32]
+        lib.cmsDeleteTransform.argtypes = [ctypes.c_void_p]
+        lib.cmsCloseProfile.argtypes = [ctypes.c_void_p]
+        return lib
+    raise RuntimeError("LittleCMS (liblcms2) not found")
+
+
+def lcms_cmyk8_to_lab(cmyk_u8: np.ndarray, profile_bytes: bytes, intent: str = "absolute") -> np.ndarray:
+    """(..., 4) uint8 CMYK (255 = solid) → (..., 3) float32 CIELAB D50 by LittleCMS through the ICC
+    profile given as bytes, the ICC intent given (no black point compensation, no 8-bit optimisation)."""
+    lib = _lcms()
+    src = lib.cmsOpenProfileFromMem(profile_bytes, len(profile_bytes))
+    lab = lib.cmsCreateLab4Profile(None)
+    if not src or not lab:
+        raise RuntimeError("LittleCMS cannot open the press profile")
+    NOOPTIMIZE = 0x0100
+    t = lib.cmsCreateTransform(src, _TYPE_CMYK_8, lab, _TYPE_LAB_DBL, _INTENTS[intent], NOOPTIMIZE)
+    if not t:
+        raise RuntimeError("LittleCMS cannot build the CMYK → Lab transform")
+    flat = np.ascontiguousarray(cmyk_u8.reshape(-1, 4), np.uint8)
+    # transform the distinct colours only: a page has few of them
+    colours, inverse = np.unique(flat.view(np.uint32).ravel(), return_inverse=True)
+    src_px = np.ascontiguousarray(colours).view(np.uint8).reshape(-1, 4)
+    out = np.empty((len(src_px), 3), np.float64)
+    lib.cmsDoTransform(t, src_px.ctypes.data, out.ctypes.data, len(src_px))
+    lib.cmsDeleteTransform(t)
+    lib.cmsCloseProfile(src)
+    lib.cmsCloseProfile(lab)
+    return out[inverse].reshape(*cmyk_u8.shape[:-1], 3).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------------
+# Ghostscript renders.
+
+def _gs(args: list[str], timeout: float) -> subprocess.CompletedProcess:
+    return subprocess.run(["gs", "-q", "-dSAFER", "-dBATCH", "-dNOPAUSE", "-dNOINTERPOLATE", *args],
+                          capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+def gs_cmyk(pdf: Path, page: int, dpi: float, press_icc: Path, timeout: float = 600.0) -> np.ndarray:
+    """Ghostscript's H×W×4 uint8 CMYK render of one page (TrimBox, overprint in the CMYK planes, spots
+    through their alternates, non-CMYK content to the press profile)."""
+    import tifffile
+    with tempfile.TemporaryDirectory(prefix="corpus-gs-") as tmp:
+        out = Path(tmp) / "page.tif"
+        r = _gs(["-sDEVICE=tiff32nc", f"-r{dpi:g}", "-dUseTrimBox", f"-dFirstPage={page}", f"-dLastPage={page}",
+                 "-dTextAlphaBits=4", "-dGraphicsAlphaBits=4", "-dOverprint=/enable",
+                 f"-sDefaultCMYKProfile={press_icc}", f"-sOutputICCProfile={press_icc}",
+                 f"-sOutputFile={out}", str(pdf)], timeout)
+        if not out.is_file():
+            raise RuntimeError(f"gs wrote no page: {r.stderr.strip()[-300:]}")
+        return tifffile.imread(out)
+
+
+def gs_plates(pdf: Path, page: int, dpi: float, timeout: float = 600.0) -> dict[str, np.ndarray]:
+    """Ghostscript tiffsep's plates of one page: {ink name: H×W float32 coverage 0–1}."""
+    import tifffile
+    from urllib.parse import unquote_to_bytes
+    with tempfile.TemporaryDirectory(prefix="corpus-gs-") as tmp:
+        _gs(["-sDEVICE=tiffsep", f"-r{dpi:g}", "-dUseTrimBox", f"-dFirstPage={page}", f"-dLastPage={page}",
+             "-dOverprint=/enable", f"-sOutputFile={Path(tmp) / 'p.tif'}", str(pdf)], timeout)
+        plates = {}
+        for f in Path(tmp).glob("p(*).tif"):
+            name = unquote_to_bytes(re.match(r"p\((.*)\)\.tif$", f.name).group(1)).decode("utf-8", "replace")
+            plates[name] = 1.0 - tifffile.imread(f).astype(np.float32) / 255.0
+        return plates
+
+
+# ---------------------------------------------------------------------------------------------
+# The proof's CIELAB.
+
+def proof_lab(tif: Path) -> tuple[np.ndarray, dict]:
+    """A 16-bit proof TIFF → (H×W×3 CIELAB D50, its settings): the display leg undone exactly."""
+    import tifffile
+    from inkproof.color import icc
+    with tifffile.TiffFile(tif) as t:
+        rgb = t.pages[0].asarray().astype(np.float32) / 65535.0
+        settings = json.loads(t.pages[0].tags["ImageDescription"].value)
+    display = settings.get("display", COMPARE_DISPLAY)
+    linear = icc.transfer_decode(rgb, display)
+    xyz = linear @ np.linalg.inv(icc.display_from_xyz_d50(display)).T.astype(np.float32)
+    return icc.xyz_to_lab(xyz), settings
+
+
+def press_bytes(spec: str) -> bytes:
+    from inkproof.color import icc
+    return Path(icc.press_profile(spec).path).read_bytes()
+
+
+@dataclass
+class PageComparison:
+    """ΔE00 of one page's proof against Ghostscript's render: over the ``compared`` pixels (all but
+    the metallic ones); ``shape_proof``/``shape_gs`` before the common window was taken."""
+    de_mean: float
+    de_p95: float
+    de_max: float
+    compared: int
+    metallic: int
+    shape_proof: tuple[int, int]
+    shape_gs: tuple[int, int]
+
+
+def delta_e_page(pdf: Path, page: int, dpi: float, proof_tif: Path, *, press: str = "FOGRA39",
+                 timeout: float = 600.0) -> PageComparison:
+    """Compare a proof already written (``proof_tif``, made with ``proof_args``) with Ghostscript's
+    render of the same page through the same press profile and intent (module docstring)."""
+    import colour
+    lab_proof, settings = proof_lab(proof_tif)
+    intent = settings.get("intent", "absolute")
+    icc_bytes = press_bytes(press)
+    with tempfile.TemporaryDirectory(prefix="corpus-icc-") as tmp:
+        icc_path = Path(tmp) / "press.icc"
+        icc_path.write_bytes(icc_bytes)
+        cmyk = gs_cmyk(pdf, page, dpi, icc_path, timeout)
+    lab_gs = lcms_cmyk8_to_lab(cmyk, icc_bytes, intent)
+    h = min(lab_proof.shape[0], lab_gs.shape[0])
+    w = min(lab_proof.shape[1], lab_gs.shape[1])
+    a, b = lab_proof[:h, :w], lab_gs[:h, :w]
+    keep = np.ones((h, w), bool)
+    metallic_inks = [n for n, i in settings.get("inks", {}).items() if i.get("kind") == "metallic"]
+    if metallic_inks:
+        from scipy.ndimage import binary_dilation
+        plates = gs_plates(pdf, page, dpi, timeout)
+        for name in metallic_inks:
+            if name in plates:
+                keep &= ~binary_dilation(plates[name][:h, :w] > 0, iterations=1)
+    de = colour.delta_E(a[keep], b[keep], method="CIE 2000") if keep.any() else np.zeros(1)
+    return PageComparison(float(de.mean()), float(np.percentile(de, 95)), float(de.max()), int(keep.sum()),
+                          int((~keep).sum()), lab_proof.shape[:2], lab_gs.shape[:2])
+
+
+def proof_args(job: Path, output: Path, *, page: int | None, dpi: float, press: str = "FOGRA39",
+               compare: bool = False) -> list[str]:
+    """``inkproof proof`` arguments for a corpus file; ``compare``: the 16-bit wide-gamut TIFF proof
+    that ``delta_e_page`` reads."""
+    args = ["proof", str(job), "-o", str(output), "--dpi", f"{dpi:g}", "--press", press]
+    if page is not None:
+        args += ["--page", str(page)]
+    if compare:
+        args += ["--display", COMPARE_DISPLAY, "--bits", "16", "--bloom", "0", "--clamp", "clip"]
+    return args
