@@ -26,7 +26,7 @@ handling of spot alternates and of non-CMYK content, the spot compositing model 
 CMYK → Lab evaluation of ``inkproof.color.clut`` against LittleCMS. Metallic pixels are left out
 (the proof draws metal, Ghostscript the alternate): they are found on the page's plates from
 Ghostscript's ``tiffsep`` (any coverage of a metallic ink, dilated by one pixel for anti-aliasing).
-ΔE00 is CIEDE2000 (CIE 142-2001) from colour-science.
+ΔE00 is CIEDE2000 (CIE 142-2001), colour-science's (``inkproof.gloss.reference.delta_e00``).
 """
 
 from __future__ import annotations
@@ -100,12 +100,17 @@ def outcome(proc: subprocess.CompletedProcess, job: Path, output: Path | None,
             return Outcome("failed", 2, f"error line does not name the file: {errors[0]}", err)
         if output is not None and (output.exists() or _partial(output)):
             return Outcome("failed", 2, "refused but left an output file", err)
-        return Outcome("refused", 2, errors[0].split(": ", 2)[-1], err)
+        reason = errors[0].removeprefix("inkproof: error: ")
+        for name in (str(job), job.name):
+            reason = reason.removeprefix(name + ": ")
+        return Outcome("refused", 2, reason, err)
     return Outcome("failed", proc.returncode, f"exit {proc.returncode}: {lines[-1] if lines else '(no stderr)'}", err)
 
 
 def _partial(output: Path) -> bool:
-    return any(p != str(output) for p in glob.glob(str(output.parent / (output.name + "*"))))
+    """A temporary file of ``output`` left behind (``inkproof.output.atomic_write`` writes
+    ``.NAME.<hex>SUFFIX`` beside the target), or any ``NAME.*`` beside it."""
+    return bool(list(output.parent.glob(f".{output.name}.*")) + list(output.parent.glob(f"{output.name}.*")))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -217,16 +222,53 @@ def proof_lab(tif: Path) -> tuple[np.ndarray, dict]:
     return icc.xyz_to_lab(xyz), settings
 
 
-def press_bytes(spec: str) -> bytes:
+def output_intent_cmyk(pdf: Path) -> bytes | None:
+    """The PDF's output intent profile (its first intent's DestOutputProfile) if it is a CMYK ICC
+    profile, else None. Read with PyMuPDF's object access, not with inkproof's reader."""
+    import pymupdf
+    try:
+        with pymupdf.open(pdf) as doc:
+            kind, value = doc.xref_get_key(doc.pdf_catalog(), "OutputIntents")
+            refs = re.findall(r"(\d+) 0 R", value) if kind in ("array", "xref") else []
+            if kind == "xref" and refs:  # an indirect array
+                refs = re.findall(r"(\d+) 0 R", doc.xref_object(int(refs[0])))
+            for ref in refs:
+                k, v = doc.xref_get_key(int(ref), "DestOutputProfile")
+                if k == "xref":
+                    data = doc.xref_stream(int(v.split()[0]))
+                    if data and data[16:20] == b"CMYK":
+                        return data
+    except Exception:  # noqa: BLE001  (a file MuPDF cannot open has no usable intent here)
+        return None
+    return None
+
+
+def press_bytes(spec: str, pdf: Path | None = None) -> bytes:
+    """The ICC bytes of ``--press SPEC``: a shipped name or path, or ``intent`` (the PDF's)."""
+    if spec == "intent":
+        data = output_intent_cmyk(pdf)
+        if data is None:
+            raise ValueError(f"{pdf}: no CMYK output intent")
+        return data
     from inkproof.color import icc
     return Path(icc.press_profile(spec).path).read_bytes()
+
+
+def press_for(job: Path) -> str:
+    """The press the comparison uses for ``job``: its CMYK output intent if it has one, else FOGRA39."""
+    return "intent" if job.suffix.lower() == ".pdf" and output_intent_cmyk(job) is not None else "FOGRA39"
 
 
 @dataclass
 class PageComparison:
     """ΔE00 of one page's proof against Ghostscript's render: over the ``compared`` pixels (all but
-    the metallic ones); ``shape_proof``/``shape_gs`` before the common window was taken."""
+    the metallic ones), and over the ``inked`` ones among them (Ghostscript put ink there, or the
+    proof is more than 1 ΔE00 from paper: on a mostly blank page the mean over all pixels is mostly
+    paper against paper);
+    ``shape_proof``/``shape_gs`` before the common window was taken."""
     de_mean: float
+    de_mean_inked: float
+    inked: int
     de_p95: float
     de_max: float
     compared: int
@@ -236,13 +278,14 @@ class PageComparison:
 
 
 def delta_e_page(pdf: Path, page: int, dpi: float, proof_tif: Path, *, press: str = "FOGRA39",
-                 timeout: float = 600.0) -> PageComparison:
+                 intent: str | None = None, timeout: float = 600.0) -> PageComparison:
     """Compare a proof already written (``proof_tif``, made with ``proof_args``) with Ghostscript's
-    render of the same page through the same press profile and intent (module docstring)."""
-    import colour
+    render of the same page through the same press profile and intent (module docstring).
+    ``press``/``intent`` other than the proof's: a deliberately wrong reference (tests)."""
+    from inkproof.gloss.reference import delta_e00
     lab_proof, settings = proof_lab(proof_tif)
-    intent = settings.get("intent", "absolute")
-    icc_bytes = press_bytes(press)
+    intent = intent or settings.get("intent", "absolute")
+    icc_bytes = press_bytes(press, pdf)
     with tempfile.TemporaryDirectory(prefix="corpus-icc-") as tmp:
         icc_path = Path(tmp) / "press.icc"
         icc_path.write_bytes(icc_bytes)
@@ -259,8 +302,13 @@ def delta_e_page(pdf: Path, page: int, dpi: float, proof_tif: Path, *, press: st
         for name in metallic_inks:
             if name in plates:
                 keep &= ~binary_dilation(plates[name][:h, :w] > 0, iterations=1)
-    de = colour.delta_E(a[keep], b[keep], method="CIE 2000") if keep.any() else np.zeros(1)
-    return PageComparison(float(de.mean()), float(np.percentile(de, 95)), float(de.max()), int(keep.sum()),
+    de = delta_e00(a[keep], b[keep]) if keep.any() else np.zeros(1)
+    paper = lcms_cmyk8_to_lab(np.zeros((1, 4), np.uint8), icc_bytes, intent)
+    inked = ((cmyk[:h, :w] > 0).any(-1)[keep] | (delta_e00(a[keep], paper) > 1.0)) if keep.any() \
+        else np.zeros(1, bool)
+    de_inked = float(de[inked].mean()) if inked.any() else 0.0
+    return PageComparison(float(de.mean()), de_inked, int(inked.sum()), float(np.percentile(de, 95)), float(de.max()),
+                          int(keep.sum()),
                           int((~keep).sum()), lab_proof.shape[:2], lab_gs.shape[:2])
 
 
