@@ -110,6 +110,16 @@ def _settings(png: Path) -> dict:
         return json.loads(im.text["inkproof:settings"])
 
 
+def test_a_third_party_pantone_877_c_proofs_as_metal(proof_dir):
+    """PyMuPDF's test_4943.pdf names its silver 'PANTONE 877 C' (Pantone's metallic silver): it is
+    proofed as the library's metallic Silver, not refused and not a flat spot."""
+    code, err, written, _ = _proof("pymupdf/test_4943.pdf", proof_dir)
+    assert code == ExitStatus.OK, err
+    png = Path(proof_dir) / "pymupdf_test_4943.pdf" / "test_4943.pdf.png"
+    ink = _settings(png)["inks"]["PANTONE 877 C"]
+    assert ink["kind"] == "metallic"
+
+
 @pytest.mark.xfail(strict=True, reason="issue 13 item 6: a spot in a function-based shading kept as its plate "
                                        "(the default engine turns it into CMYK; fall back or say so)")
 def test_a_spot_painted_only_by_a_function_based_shading_keeps_its_plate(tmp_path):
