@@ -20,12 +20,13 @@ For each file of ``tests/corpus/manifest.toml``:
 Targets (issue 13, item 7): every file proofs or is refused with a stated one-line reason (no
 failures), and ΔE00 mean ≤ 2.0 on every compared page.
 
-Prints a table (rich), writes ``DIR/corpus.csv`` (one row per file and page: command, outcome,
-exit code, reason, ΔE00 mean / p95 / max, compared and metallic pixels, the sizes of both
-renders, the press, seconds; also the mean over the inked pixels, for pages that are mostly paper) and ``DIR/corpus.png`` (ΔE00 mean per compared page against the
-target; outcome shares), and one JSON object as the last line. ``--quick``: a fixed subset of 8
-files (PDFs with process, spot, metallic and output-intent content, a CMYK TIFF, a PSD, an
-encrypted PDF) at 50 dpi, about a minute on 2 idle cores; the full run: every file at 150 dpi.
+Prints a table (rich) and writes ``DIR/corpus.csv`` (one row per file and page: command, outcome,
+exit code, reason, ΔE00 mean / mean over inked pixels / p95 / max, compared, inked and metallic
+pixels, the sizes of both renders, the press, seconds), ``DIR/corpus.png`` (ΔE00 per compared page
+against the target; outcome shares) and ``DIR/corpus.json`` (the summary, also printed as the last
+line); ``--quick`` writes ``corpus-quick.*``. ``--quick``: a fixed subset of 8 files (PDFs with
+process, spot, metallic and output-intent content, a CMYK TIFF, a PSD, an encrypted PDF) at 50
+dpi, about a minute of CPU on 2 cores; the full run: every file and page at 150 dpi.
 """
 
 from __future__ import annotations
@@ -231,6 +232,7 @@ def main(argv=None) -> int:
         for r in rows:
             w.writerow({k: r.get(k, "") for k in FIELDS})
     chart(rows, summary, args.out / f"corpus{suffix}.png")
+    (args.out / f"corpus{suffix}.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(json.dumps(summary))
     return 0
 
