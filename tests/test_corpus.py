@@ -1,9 +1,9 @@
 """The third-party corpus (tests/corpus/, SOURCES.md): every real file proofs or is refused with one
 line, and a few PDF pages match an independent render (Ghostscript + LittleCMS) within ΔE00 2.0.
 
-Files that fail today because of a feature issue 13 asks for are marked xfail(strict=True) with the
-feature named (``needs`` in tests/corpus/manifest.toml): the mark turns into an error the moment
-the feature lands, so the marks are removed then. The figures at full dpi over every page:
+A file that fails because of a missing feature is marked xfail(strict=True) with the feature named
+(``needs`` in tests/corpus/manifest.toml): the mark turns into an error the moment the feature lands,
+and the entry then becomes ``expect = "proof"`` with ``landed`` naming it (all 20 of issue 13's did). The figures at full dpi over every page:
 ``benchmarks/corpus.py``.
 """
 
@@ -55,6 +55,7 @@ def test_every_corpus_file_is_in_the_manifest_with_its_source_licence_and_checks
         assert f"`{e['path']}`" in sources
         assert e["expect"] in ("proof", "feature", "either")
         assert (e["expect"] == "feature") == ("needs" in e)
+        assert "landed" not in e or e["expect"] == "proof"
     assert len(licences) >= 7
     assert sum(e["bytes"] for e in ENTRIES) < 20e6
 
@@ -120,8 +121,6 @@ def test_a_third_party_pantone_877_c_proofs_as_metal(proof_dir):
     assert ink["kind"] == "metallic"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13 item 6: a spot in a function-based shading kept as its plate "
-                                       "(the default engine turns it into CMYK; fall back or say so)")
 def test_a_spot_painted_only_by_a_function_based_shading_keeps_its_plate(tmp_path):
     job = compare.CORPUS / "pdfjs/function_based_shading_cmyk.pdf"
     out = tmp_path / "shading.png"
@@ -137,7 +136,6 @@ def _spot_ink(folder: Path) -> Path:
     return path
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13 item 4 (h13-pages): --pages all, one NAME-pN.png per page")
 def test_every_page_of_a_multipage_corpus_pdf_proofs_with_pages_all(tmp_path):
     job = compare.CORPUS / "pymupdf/test_2635.pdf"
     err = io.StringIO()
