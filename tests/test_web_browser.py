@@ -84,10 +84,10 @@ def card(examples_dir):
     return examples_dir / "card.tif"
 
 
-def _server(card, out_dir, *, webcam):
+def _server(card, out_dir, *, webcam, opts=None):
     from inkproof.web.server import ViewServer
 
-    return ViewServer.for_job(card, {}, webcam=webcam, out_dir=out_dir).start()
+    return ViewServer.for_job(card, opts or {}, webcam=webcam, out_dir=out_dir).start()
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +99,9 @@ def webcam_server(card, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def no_webcam_server(card, tmp_path_factory):
-    server = _server(card, tmp_path_factory.mktemp("out-no-webcam"), webcam=False)
+    # bloom 0: these tests pin where the gloss acts (metal only) and the page's geometry; the glare
+    # of light over white spreads onto the paper by design (its tests: test_web_parity.py)
+    server = _server(card, tmp_path_factory.mktemp("out-no-webcam"), webcam=False, opts={"bloom": 0.0})
     yield server
     server.stop()
 

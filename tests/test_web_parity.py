@@ -288,8 +288,8 @@ class TestBloomOnThePage:
 
 
 #: Within-view lightness range (L*, 2nd–98th percentile) the gold panel must show in the viewer's
-#: default view: a highlight and a dark reflection in one view (issue #12). Measured: 25 at
-#: VIEWER_DEFAULT_EYE_MM, 11.5 straight in front at 500 mm (the old default: an olive gradient).
+#: default view: a highlight and a dark reflection in one view (issue #12). Measured under the old
+#: studio arrangement: 11.5 straight in front at 500 mm (an olive gradient).
 MIN_DEFAULT_PANEL_L_RANGE = 18.0
 
 

@@ -73,12 +73,13 @@ CONNECTION_TIMEOUT_S = 30.0
 REQUEST_DEADLINE_S = 15.0
 #: The viewer's eye (mm, screen frame) before a head is tracked or the pointer moves, unless --eye
 #: gives one: 100 mm right of the screen centre, 50 mm above it, 400 mm away (a user at a laptop).
-#: From tracking.DEFAULT_EYE_MM, straight in front, the example card's gold under the default
-#: `studio` preset reflects only the dim middle of the room: an olive gradient, panel L* 55–66
-#: (2nd–98th percentile, benchmarks/metal_look.py's measure). From here its top reflects the dark
-#: curtain and its lower corner the softbox: L* 63–88 in one view, a highlight and a dark
-#: reflection — what tells metal from paint (issue #12). `inkproof proof` keeps its own default.
-VIEWER_DEFAULT_EYE_MM = (100.0, 50.0, 400.0)
+#: The viewer's first view before a face is tracked: the proof's own default eye
+#: (``tracking.DEFAULT_EYE_MM``, straight in front at 500 mm). With the presets as re-arranged
+#: for issue #12 (profiles/environments/README.md) the example card's gold under the default
+#: `studio` preset shows a highlight and a dark reflection from there in one view (panel L* 64–92,
+#: benchmarks/metal_look.py); the earlier off-axis (100, 50, 400) looked at a part of the new
+#: studio that is over white everywhere (a flat L* 97 panel).
+VIEWER_DEFAULT_EYE_MM = (0.0, 0.0, 500.0)
 #: Connections served at once (one thread each); one more is answered 503 and closed at once.
 #: A browser opens at most 6 per origin.
 MAX_CONNECTIONS = 64
