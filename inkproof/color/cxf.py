@@ -59,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
+from inkproof.color.science import colour_science as _colour  # colour-science on first use
 from inkproof.errors import InputError
 
 #: CxF3 core namespace (ISO 17972-1).
@@ -67,16 +68,6 @@ _NS = {"cc": CXF3_NS}
 #: CIE D50 chromaticity, CIE 1931 2° observer (CIE 15:2004 Table T.3; equal to colour-science's
 #: ``CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D50"]``, a test pins it).
 XY_D50_CIE = np.array([0.34570, 0.35850], np.float64)
-
-
-@lru_cache(maxsize=1)
-def _colour():
-    """colour-science, imported on first use: only inks defined by a spectrum or a CxF file need it,
-    and its top level costs seconds at start-up (it imports scipy, and matplotlib when installed)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # colour-science warns that matplotlib is absent; we plot nothing
-        import colour
-    return colour
 _CMFS_NAME = "CIE 1931 2 Degree Standard Observer"
 #: A spectrum must cover the visible core for CIELAB to mean anything; ASTM E308 extends the ends
 #: by their last values (its §7.3), which is harmless outside 400–700 nm but not across it.

@@ -26,7 +26,9 @@ _D50_XY = (0.3457, 0.3585)
 
 def srgb_to_lab_d50(rgb) -> tuple[float, float, float]:
     """sRGB-encoded (3,) in [0, 1] → CIELAB D50 (Bradford adaptation from D65)."""
-    import colour
+    from inkproof.color.science import colour_science
+
+    colour = colour_science()
 
     xyz = colour.RGB_to_XYZ(np.clip(np.asarray(rgb, np.float64), 0.0, 1.0), colour.RGB_COLOURSPACES["sRGB"],
                             illuminant=np.array(_D50_XY), chromatic_adaptation_transform="Bradford",

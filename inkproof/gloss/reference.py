@@ -319,11 +319,8 @@ def scene_lab(scene: Scene, specular_rgb: np.ndarray, *, display: str = "sRGB") 
 
 def delta_e00(lab_a: np.ndarray, lab_b: np.ndarray) -> np.ndarray:
     """CIEDE2000 between two CIELAB arrays (colour-science's ``delta_E_CIE2000``)."""
-    import warnings
+    from inkproof.color.science import colour_science
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import colour
-
-        return np.asarray(colour.delta_E(np.asarray(lab_a, np.float64), np.asarray(lab_b, np.float64),
-                                         method="CIE 2000"), np.float64)
+    colour = colour_science()
+    return np.asarray(colour.delta_E(np.asarray(lab_a, np.float64), np.asarray(lab_b, np.float64),
+                                     method="CIE 2000"), np.float64)

@@ -597,8 +597,9 @@ def _masked_max(planes: list[np.ndarray], where: np.ndarray) -> float:
 def proof_delta_e(lab_d50, display: str = "sRGB") -> tuple[bool, float]:
     """Whether the display can show ``lab_d50`` and the CIEDE2000 between it and what the proof shows
     (display RGB after ``clamp_highlights``, back to CIELAB D50)."""
-    import colour
+    from inkproof.color.science import colour_science
 
+    colour = colour_science()
     from inkproof.color import clamp_highlights, lab_to_display
     from inkproof.color.icc import display_from_xyz_d50, xyz_to_lab
 
