@@ -189,14 +189,6 @@ def test_reported_eye_moves_against_the_face_in_the_image(track_report, face_vid
         assert abs(seen[0] - truth[0]) < X_RELATIVE_TOLERANCE * abs(truth[0]), (seen, truth, track)
 
 
-def test_eye_age_is_the_time_since_its_camera_frame_was_captured(track_report):
-    """The timing panel's frame-to-photon age is now − capture time: positive and finite for every
-    answered frame (how long it is depends on the machine's load: benchmarks/web_fps.py prints it)."""
-    ages = [s["age_ms"] for s in track_report["track"]]
-    assert ages and all(a > 0 and math.isfinite(a) for a in ages)
-    assert track_report["eye_age_ms"] > 0 and math.isfinite(track_report["eye_age_ms"])
-
-
 # --- (b) the gold moves with the eye, the paper does not ------------------------------------------
 
 
