@@ -55,9 +55,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "tests"))
 
 from _common import require_matplotlib  # noqa: E402  (benchmarks/_common.py)
 from jobs_throughput import job_strip, write_job  # noqa: E402  (the same synthetic job)
+from pdf_pages import stream_object, write_objects  # noqa: E402  (tests/pdf_pages.py)
 
 #: (H, W) px at 300 dpi, ISO 216 portrait (A6 105 × 148 mm … B1 707 × 1000 mm).
 SIZES = {"1-inch": (300, 300), "A6": (1748, 1240), "A4": (3508, 2480), "A3": (4961, 3508),
@@ -111,22 +113,11 @@ def write_pdf(path: Path, h: int, w: int) -> Path:
         (f"<< /Type /Page /Parent 2 0 R /MediaBox [0 0 {pw:.2f} {ph:.2f}] /Contents 4 0 R /Resources "
          "<< /XObject << /Im0 5 0 R >> /ColorSpace << /Gold [/Separation /Gold /DeviceCMYK "
          "<< /FunctionType 2 /Domain [0 1] /C0 [0 0 0 0] /C1 [0 0.15 0.6 0.25] /N 1 >>] >> >> >>").encode(),
-        b"<< /Length %d >>\nstream\n" % len(content) + content + b"\nendstream",
-        (f"<< /Type /XObject /Subtype /Image /Width {w} /Height {h} /ColorSpace /DeviceCMYK "
-         f"/BitsPerComponent 8 /Filter /FlateDecode /Length {len(image)} >>\nstream\n").encode()
-        + image + b"\nendstream",
+        stream_object(content),
+        stream_object(image, f"/Type /XObject /Subtype /Image /Width {w} /Height {h} /ColorSpace /DeviceCMYK "
+                             "/BitsPerComponent 8 /Filter /FlateDecode"),
     ]
-    out = bytearray(b"%PDF-1.7\n%\xe2\xe3\xcf\xd3\n")
-    offsets = []
-    for i, body in enumerate(objs, start=1):
-        offsets.append(len(out))
-        out += f"{i} 0 obj\n".encode() + body + b"\nendobj\n"
-    xref = len(out)
-    out += f"xref\n0 {len(objs) + 1}\n0000000000 65535 f \n".encode()
-    out += b"".join(f"{o:010d} 00000 n \n".encode() for o in offsets)
-    out += f"trailer\n<< /Size {len(objs) + 1} /Root 1 0 R >>\nstartxref\n{xref}\n%%EOF\n".encode()
-    path.write_bytes(bytes(out))
-    return path
+    return write_objects(path, objs)
 
 
 def _tree_hwm_kb(pid: int) -> int:

@@ -722,6 +722,8 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
     recorded.update(extra or {})
     spec = _spec(oiio, w, h, bits, icc_data, recorded, FORMATS[path.suffix.lower()], source.dpi)
     metal = [0]
+    inks = library.resolve(source.names)
+    metal_channels = [c for c in source.channels if inks[c.name].is_metallic]  # once, not per band
 
     def write(tmp):
         with image_output(oiio, tmp, spec, path) as out:
@@ -729,7 +731,7 @@ def _stream(source: BandSource, path: Path, settings, environment, eye_mm, eye_s
                 codes, _ = proof_band(source, r0, raw, ctx, fused=fused)
                 if settings.marks and source.not_inked:
                     codes = _draw_band_marks(source, raw, codes, r0, bits)
-                metal[0] += _metal_count(source, raw, library)
+                metal[0] += _metal_count(source, raw, metal_channels)
                 if not out.write_scanlines(r0, r0 + raw.shape[0], 0, np.ascontiguousarray(codes)):
                     raise WriteError(f"cannot write rows {r0}–{r0 + raw.shape[0]} ({out.geterror()})", path)
                 if progress is not None:
@@ -749,12 +751,11 @@ def _draw_band_marks(source: BandSource, raw: np.ndarray, codes: np.ndarray, r0:
     return draw_marks(codes, planes, dpi=source.dpi, row0=r0, full_scale=float((1 << bits) - 1))
 
 
-def _metal_count(source: BandSource, raw: np.ndarray, library: InkLibrary) -> int:
-    inks = library.resolve(source.names)
+def _metal_count(source: BandSource, raw: np.ndarray, metal_channels) -> int:
+    """Pixels of the band with any coverage of the metallic channels."""
     mask = np.zeros(raw.shape[:-1], bool)
-    for c in source.channels:
-        if inks[c.name].is_metallic:
-            mask |= tiffio._coverage(raw[..., c.sample], source.maxval, inverted=c.inverted) > 0.0
+    for c in metal_channels:
+        mask |= tiffio._coverage(raw[..., c.sample], source.maxval, inverted=c.inverted) > 0.0
     return int(mask.sum())
 
 

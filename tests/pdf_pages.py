@@ -35,8 +35,18 @@ def write_pages_pdf(path: Path, contents: list[str], *, media=LETTER_PT, resourc
     for i, content in enumerate(contents):
         objs.append(f"<< /Type /Page /Parent 2 0 R /MediaBox [{' '.join(map(str, medias[i]))}] "
                     f"/Contents {4 + 2 * i} 0 R /Resources {resources} {extra.get(i + 1, '')} >>".encode())
-        data = content.encode("latin-1")
-        objs.append(f"<< /Length {len(data)} >>\nstream\n".encode() + data + b"\nendstream")
+        objs.append(stream_object(content.encode("latin-1")))
+    return write_objects(path, objs)
+
+
+def stream_object(data: bytes, entries: str = "") -> bytes:
+    """The body of a stream object: its dictionary (``entries`` + /Length) and ``data``."""
+    return f"<< {entries} /Length {len(data)} >>\nstream\n".encode() + data + b"\nendstream"
+
+
+def write_objects(path: Path, objs: list[bytes]) -> Path:
+    """A PDF 1.7 file of the objects ``objs`` (bodies, numbered from 1; object 1 is the catalog),
+    with a classic xref table and trailer."""
     out = bytearray(b"%PDF-1.7\n")
     offsets = []
     for i, body in enumerate(objs, start=1):

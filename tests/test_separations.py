@@ -13,6 +13,7 @@ import tifffile
 from PIL import Image
 
 from inkproof.cli import ExitStatus, main
+from pdf_pages import stream_object, write_objects  # tests/pdf_pages.py
 from inkproof.io import read_job
 from inkproof.io.photoshop import build_image_resources
 from inkproof.job import PROCESS_INKS, SpotHint
@@ -187,21 +188,8 @@ def write_pdf(path: Path, content: str, *, ocgs=(), colorspaces: dict | None = N
     objs[2] = (f"<< /Type /Page /Parent 2 0 R /MediaBox [{' '.join(map(str, media))}] /Contents 4 0 R "
                f"/Resources << /ColorSpace << {cs}>> /Properties << {props}>> "
                "/ExtGState << /OP << /OP true /op true /OPM 1 >> >> >> >>")
-    data = content.encode("latin-1")
-    out = bytearray(b"%PDF-1.7\n")
-    offsets = []
-    for i, body in enumerate(objs, start=1):
-        offsets.append(len(out))
-        if i == 4:
-            out += f"4 0 obj\n<< /Length {len(data)} >>\nstream\n".encode() + data + b"\nendstream\nendobj\n"
-        else:
-            out += f"{i} 0 obj\n{body}\nendobj\n".encode()
-    xref = len(out)
-    out += f"xref\n0 {len(objs) + 1}\n0000000000 65535 f \n".encode()
-    out += b"".join(f"{o:010d} 00000 n \n".encode() for o in offsets)
-    out += f"trailer\n<< /Size {len(objs) + 1} /Root 1 0 R >>\nstartxref\n{xref}\n%%EOF\n".encode()
-    path.write_bytes(bytes(out))
-    return path
+    objs[3] = stream_object(content.encode("latin-1"))
+    return write_objects(path, [o if isinstance(o, bytes) else o.encode("latin-1") for o in objs])
 
 
 def separation(name: str, cmyk: str) -> str:
